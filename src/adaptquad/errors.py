@@ -1,0 +1,25 @@
+"""Exception hierarchy of adaptquad.
+
+Every error a user can cause by input is a :class:`ConfigError` whose message is one line naming
+the field, the value given and what is allowed. The CLI turns it into exit status 2.
+"""
+
+from __future__ import annotations
+
+
+class AdaptquadError(Exception):
+    """Base class of all adaptquad errors."""
+
+
+class ConfigError(AdaptquadError, ValueError):
+    """Invalid input: a scenario, vehicle or option value that is not allowed."""
+
+    def __init__(self, field: str, value: object, allowed: str):
+        self.field = field
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"{field} = {value!r}: {allowed}")
+
+
+class ResultExistsError(AdaptquadError):
+    """An output folder already holds results and overwriting was not asked for."""

@@ -1,0 +1,802 @@
+"""Scenarios: frozen, validated descriptions of a flight (vehicle, gains, reference, disturbance,
+observer, initial state, uncertainty, cost, tuning settings), loaded from TOML.
+
+A scenario is a tree of frozen dataclasses. It is built from a nested mapping (a TOML file) in
+which unknown keys are errors; every field can be overridden by its dotted name
+(``gains.lambda``, ``observer.enabled``) with :func:`apply_overrides`. The schema, with units,
+defaults and allowed ranges, is in ``docs/scenario-schema.md``.
+
+Units: lengths m, angles in scenario files in degrees where the field name says ``_deg``
+(the kernel and all results use radians), time s, rotor speeds rad/s.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError
+from .params import Vehicle, check_finite, check_positive, load_vehicle, vehicle_from_mapping
+
+OUTPUTS = ("z", "phi", "theta", "psi")
+PARAMS = ("m", "Ixx", "Iyy", "Izz")
+ANTIWINDUP = {"none": 0, "freeze": 1, "projection": 2, "both": 3}
+MODELS = {"nominal": 0, "estimate": 1, "true": 2}
+OBSERVER_STRUCTURES = ("two-gain", "paper", "matrix")
+SETTLING_MODES = ("relative", "absolute")
+GAIN_NAMES = ("lambda", "gamma1", "k_d", "gamma2")
+
+
+def paper_exosystem() -> tuple[list[list[float]], list[list[float]], list[float]]:
+    """A, C of eq. 43-44 and chi_0 of section 4.2 (6th entry corrected: errata 7)."""
+    A = np.zeros((8, 8))
+    for i, w in enumerate((2.0, 3.0, 2.0, 1.0)):
+        A[2 * i, 2 * i + 1] = 1.0
+        A[2 * i + 1, 2 * i] = -(w**2)
+    C = np.zeros((4, 8))
+    for i in range(4):
+        C[i, 2 * i] = 1.0
+    s1, c1 = math.sin(1.0), math.cos(1.0)
+    chi0 = [2 * s1, 4 * c1, 0.25 * s1, 0.75 * c1, 0.05 * s1, 0.1 * c1, 0.0, 0.05]
+    return A.tolist(), C.tolist(), chi0
+
+
+_A, _C, _CHI0 = paper_exosystem()
+
+
+def _vec4(field_name: str, value: Any, *, positive: bool = False, nonneg: bool = False):
+    """A scalar (repeated) or a list of four finite numbers, as a tuple."""
+    if isinstance(value, list | tuple | np.ndarray):
+        vals = list(value)
+        if len(vals) != 4:
+            raise ConfigError(field_name, value, "must be a number or a list of 4 numbers")
+    else:
+        vals = [value] * 4
+    out = []
+    for v in vals:
+        x = check_finite(field_name, v)
+        if positive and x <= 0.0:
+            raise ConfigError(field_name, value, "must be > 0 (a number or a list of 4)")
+        if nonneg and x < 0.0:
+            raise ConfigError(field_name, value, "must be >= 0 (a number or a list of 4)")
+        out.append(x)
+    return tuple(out)
+
+
+def _choice(field_name: str, value: Any, allowed) -> str:
+    if not isinstance(value, str) or value not in allowed:
+        raise ConfigError(field_name, value, f"must be one of {', '.join(map(repr, allowed))}")
+    return value
+
+
+def _bool(field_name: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(field_name, value, "must be true or false")
+    return value
+
+
+def _matrix(field_name: str, value: Any, shape) -> tuple:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(field_name, value, f"must be a {shape[0]}x{shape[1]} matrix") from None
+    if arr.shape != tuple(shape):
+        raise ConfigError(field_name, value, f"must be a {shape[0]}x{shape[1]} matrix")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(field_name, value, "must be finite (no NaN or infinity)")
+    return tuple(tuple(float(x) for x in row) for row in arr)
+
+
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Simulation:
+    """Integration settings. duration_s > 0; dt_s > 0; control_period_s = k dt_s, k integer."""
+
+    duration_s: float = 15.0
+    dt_s: float = 1e-3
+    control_period_s: float = 1e-3
+    record_every: int = 1
+
+    def __post_init__(self):
+        d = check_finite("simulation.duration_s", self.duration_s)
+        if d <= 0:
+            raise ConfigError("simulation.duration_s", self.duration_s, "must be > 0 s")
+        dt = check_positive("simulation.dt_s", self.dt_s)
+        tc = check_positive("simulation.control_period_s", self.control_period_s)
+        ratio = tc / dt
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise ConfigError("simulation.control_period_s", self.control_period_s,
+                              f"must be an integer multiple (>= 1) of dt_s = {dt}")
+        if abs(d / dt - round(d / dt)) > 1e-6 * max(1.0, d / dt):
+            raise ConfigError("simulation.duration_s", self.duration_s,
+                              f"must be an integer multiple of dt_s = {dt}")
+        if isinstance(self.record_every, bool) or not isinstance(self.record_every, int) \
+                or self.record_every < 1:
+            raise ConfigError("simulation.record_every", self.record_every,
+                              "must be an integer >= 1")
+
+    @property
+    def ratio(self) -> int:
+        """Integration steps per control period."""
+        return int(round(self.control_period_s / self.dt_s))
+
+    @property
+    def n_steps(self) -> int:
+        """Number of integration steps."""
+        return int(round(self.duration_s / self.dt_s))
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state: position [m], attitude [deg], velocity [m/s], Euler rates [deg/s]."""
+
+    position_m: tuple = (0.0, 0.0, 0.0)
+    attitude_deg: tuple = (0.0, 0.0, 0.0)
+    velocity_m_s: tuple = (0.0, 0.0, 0.0)
+    rates_deg_s: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, list | tuple) or len(v) != 3:
+                raise ConfigError(f"initial.{f.name}", v, "must be a list of 3 numbers")
+            object.__setattr__(self, f.name,
+                               tuple(check_finite(f"initial.{f.name}", x) for x in v))
+        if max(abs(self.attitude_deg[0]), abs(self.attitude_deg[1])) >= 90.0:
+            raise ConfigError("initial.attitude_deg", list(self.attitude_deg),
+                              "roll and pitch must lie in (-90, 90) degrees")
+
+    def state(self) -> np.ndarray:
+        """The 12-state vector [x, y, z, phi, theta, psi, rates...] in SI units (rad)."""
+        return np.concatenate([self.position_m, np.radians(self.attitude_deg),
+                               self.velocity_m_s, np.radians(self.rates_deg_s)])
+
+
+@dataclass(frozen=True)
+class Reference:
+    """q_d(t) = offset + amplitude sin(omega t + phase) per output [z (m), phi, theta, psi (deg)]."""
+
+    offset: tuple = (1.0, 0.0, 0.0, 0.0)
+    amplitude: tuple = (0.0, 0.0, 0.0, 0.0)
+    omega_rad_s: tuple = (0.0, 0.0, 0.0, 0.0)
+    phase_rad: tuple = (0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, _vec4(f"reference.{f.name}", getattr(self, f.name)))
+
+    def si(self) -> tuple[np.ndarray, np.ndarray]:
+        """(offset, amplitude) with angles in radians."""
+        scale = np.array([1.0, math.pi / 180, math.pi / 180, math.pi / 180])
+        return np.asarray(self.offset) * scale, np.asarray(self.amplitude) * scale
+
+    def evaluate(self, t) -> np.ndarray:
+        """q_d at times t (shape (len(t), 4)), SI units."""
+        off, amp = self.si()
+        t = np.atleast_1d(np.asarray(t, dtype=float))[:, None]
+        return off + amp * np.sin(np.asarray(self.omega_rad_s) * t + np.asarray(self.phase_rad))
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Diagonals of Lambda, Gamma1, K_D (> 0) and Gamma2 (>= 0; 0 disables D_hat, eq. 24)."""
+
+    lambda_: tuple = (0.8193,) * 4
+    gamma1: tuple = (0.3193,) * 4
+    k_d: tuple = (0.5686,) * 4
+    gamma2: tuple = (0.0,) * 4
+
+    def __post_init__(self):
+        object.__setattr__(self, "lambda_", _vec4("gains.lambda", self.lambda_, positive=True))
+        object.__setattr__(self, "gamma1", _vec4("gains.gamma1", self.gamma1, positive=True))
+        object.__setattr__(self, "k_d", _vec4("gains.k_d", self.k_d, positive=True))
+        object.__setattr__(self, "gamma2", _vec4("gains.gamma2", self.gamma2, nonneg=True))
+
+    def as_dict(self) -> dict:
+        """name -> list of 4 (scenario-file names)."""
+        return {"lambda": list(self.lambda_), "gamma1": list(self.gamma1),
+                "k_d": list(self.k_d), "gamma2": list(self.gamma2)}
+
+
+@dataclass(frozen=True)
+class Estimates:
+    """Initial estimates a_hat(0) = factor * a(0) for a = [m, Ixx, Iyy, Izz] (> 0)."""
+
+    factor: tuple = (1.0,) * 4
+
+    def __post_init__(self):
+        object.__setattr__(self, "factor", _vec4("estimates.factor", self.factor, positive=True))
+
+
+@dataclass(frozen=True)
+class Plant:
+    """True-parameter schedule: from schedule_times_s[j] on, a = schedule_factors[j] * a(0)."""
+
+    schedule_times_s: tuple = ()
+    schedule_factors: tuple = ()
+
+    def __post_init__(self):
+        from .kernels.layout import MAX_SCHEDULE
+
+        times = self.schedule_times_s
+        facs = self.schedule_factors
+        if not isinstance(times, list | tuple):
+            raise ConfigError("plant.schedule_times_s", times, "must be a list of times")
+        if not isinstance(facs, list | tuple) or len(facs) != len(times):
+            raise ConfigError("plant.schedule_factors", facs,
+                              "must be a list as long as plant.schedule_times_s")
+        if len(times) > MAX_SCHEDULE:
+            raise ConfigError("plant.schedule_times_s", times, f"at most {MAX_SCHEDULE} steps")
+        ts = tuple(check_finite("plant.schedule_times_s", t) for t in times)
+        if any(t < 0 for t in ts) or any(b <= a for a, b in zip(ts, ts[1:], strict=False)):
+            raise ConfigError("plant.schedule_times_s", list(times),
+                              "must be >= 0 and strictly increasing")
+        object.__setattr__(self, "schedule_times_s", ts)
+        object.__setattr__(self, "schedule_factors",
+                           tuple(_vec4("plant.schedule_factors", f, positive=True) for f in facs))
+
+
+@dataclass(frozen=True)
+class Rotors:
+    """Rotor-speed limits [vehicle.w_min, vehicle.w_max] applied to the commanded speeds."""
+
+    limits: bool = True
+
+    def __post_init__(self):
+        _bool("rotors.limits", self.limits)
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """d = C chi with chi_dot = A chi (eq. 43), acting for t_on_s <= t < t_off_s."""
+
+    enabled: bool = False
+    t_on_s: float = 0.0
+    t_off_s: float = 7.5
+    chi0: tuple = tuple(_CHI0)
+    A: tuple = tuple(tuple(r) for r in _A)
+    C: tuple = tuple(tuple(r) for r in _C)
+
+    def __post_init__(self):
+        _bool("disturbance.enabled", self.enabled)
+        ton = check_finite("disturbance.t_on_s", self.t_on_s)
+        toff = check_finite("disturbance.t_off_s", self.t_off_s)
+        if ton < 0 or toff < ton:
+            raise ConfigError("disturbance.t_off_s", self.t_off_s,
+                              f"must be >= t_on_s = {ton} >= 0")
+        object.__setattr__(self, "t_on_s", ton)
+        object.__setattr__(self, "t_off_s", toff)
+        chi = self.chi0
+        if not isinstance(chi, list | tuple) or len(chi) != 8:
+            raise ConfigError("disturbance.chi0", chi, "must be a list of 8 numbers")
+        object.__setattr__(self, "chi0", tuple(check_finite("disturbance.chi0", x) for x in chi))
+        object.__setattr__(self, "A", _matrix("disturbance.A", self.A, (8, 8)))
+        object.__setattr__(self, "C", _matrix("disturbance.C", self.C, (4, 8)))
+
+
+@dataclass(frozen=True)
+class Observer:
+    """Nonlinear disturbance observer (eqs. 45-49) and composite control (eq. 54).
+
+    structure "two-gain": zeta_i = [l1 v_i, l2 v_i] per 2x2 exosystem block, l1, l2 placing the
+    block's error poles at ``poles`` (errata 8); "paper": zeta_i = [L_i v_i, 0] with ``gains``;
+    "matrix": zeta = L v with the 8x4 matrix ``L``.
+    """
+
+    enabled: bool = False
+    compensate: bool = True
+    structure: str = "two-gain"
+    poles: tuple = (-10.0, -10.0)
+    gains: tuple = (4.0, 6.0, 4.0, 2.0)
+    L: tuple = ()
+    model: str = "nominal"
+    gamma_model: str = "estimate"
+
+    def __post_init__(self):
+        _bool("observer.enabled", self.enabled)
+        _bool("observer.compensate", self.compensate)
+        _choice("observer.structure", self.structure, OBSERVER_STRUCTURES)
+        _choice("observer.model", self.model, tuple(MODELS))
+        _choice("observer.gamma_model", self.gamma_model, tuple(MODELS))
+        p = self.poles
+        if not isinstance(p, list | tuple) or len(p) != 2:
+            raise ConfigError("observer.poles", p, "must be a list of 2 negative numbers")
+        pp = tuple(check_finite("observer.poles", x) for x in p)
+        if any(x >= 0 for x in pp):
+            raise ConfigError("observer.poles", list(p), "poles must be < 0 (stable)")
+        object.__setattr__(self, "poles", pp)
+        object.__setattr__(self, "gains", _vec4("observer.gains", self.gains, positive=True))
+        if self.structure == "matrix":
+            object.__setattr__(self, "L", _matrix("observer.L", self.L, (8, 4)))
+
+    def gain_matrix(self, A: np.ndarray, C: np.ndarray) -> np.ndarray:
+        """The 8x4 observer gain Lv (zeta = Lv [z_dot, phi_dot, theta_dot, psi_dot])."""
+        if self.structure == "matrix":
+            return np.asarray(self.L, dtype=float)
+        Lv = np.zeros((8, 4))
+        blocks = _exo_blocks(A, C)
+        for i, (j, Ab) in enumerate(blocks):
+            if self.structure == "paper":
+                Lv[j, i] = self.gains[i]
+                continue
+            # place the poles of [[a - l1, b], [c - l2, d]]: s^2 + sig s + pi
+            (a, b), (c, d) = Ab
+            sig = -(self.poles[0] + self.poles[1])
+            pi = self.poles[0] * self.poles[1]
+            if b == 0.0:
+                raise ConfigError("observer.structure", self.structure,
+                                  "two-gain placement needs A[2i, 2i+1] != 0 in every block; "
+                                  "use structure = 'matrix'")
+            l1 = sig + a + d
+            l2 = (pi - (a - l1) * d + b * c) / b
+            Lv[j, i] = l1
+            Lv[j + 1, i] = l2
+        return Lv
+
+
+def _exo_blocks(A: np.ndarray, C: np.ndarray):
+    """Check that (A, C) is 4 decoupled 2x2 blocks with C_i picking the block's first state."""
+    out = []
+    for i in range(4):
+        j = 2 * i
+        mask = np.ones(8, dtype=bool)
+        mask[j:j + 2] = False
+        row_ok = np.all(A[j:j + 2][:, mask] == 0.0)
+        c_ok = C[i, j] == 1.0 and np.count_nonzero(C[i]) == 1
+        if not (row_ok and c_ok):
+            raise ConfigError("disturbance.A", "(matrix)",
+                              "the 'two-gain' and 'paper' observer structures need A block-"
+                              "diagonal (2x2 per channel) and C[i, 2i] = 1; otherwise give "
+                              "observer.structure = 'matrix' with observer.L")
+        out.append((j, A[j:j + 2, j:j + 2]))
+    return out
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """Anti-windup of the adaptive law (errata 13). ``none`` is the paper's law.
+
+    freeze: a_hat and D_hat held while a rotor command is outside the limits;
+    projection: a_hat kept in [projection_lo, projection_hi] * a_hat(0) (no motion outwards);
+    both: the two together.
+    """
+
+    antiwindup: str = "none"
+    projection_lo: float = 0.2
+    projection_hi: float = 5.0
+
+    def __post_init__(self):
+        _choice("adaptation.antiwindup", self.antiwindup, tuple(ANTIWINDUP))
+        lo = check_positive("adaptation.projection_lo", self.projection_lo)
+        hi = check_finite("adaptation.projection_hi", self.projection_hi)
+        if hi <= lo:
+            raise ConfigError("adaptation.projection_hi", self.projection_hi,
+                              f"must be > projection_lo = {lo}")
+        object.__setattr__(self, "projection_lo", lo)
+        object.__setattr__(self, "projection_hi", hi)
+
+
+@dataclass(frozen=True)
+class Cost:
+    """Performance index J = SIVCL + SST + SLRS (eqs. 26-31), weights a, b, c (>= 0).
+
+    Settling (eq. 29): the last control sample at which |e_i| exceeds the band; relative mode:
+    band * |e_i(0)| (abs_tol where e_i(0) = 0), absolute mode: abs_tol (m for z, rad for angles,
+    the convention that reproduces Table 2; errata 17). ``normalise`` divides each term by its
+    reference value (errata 16).
+    """
+
+    a: tuple = (1.0,) * 4
+    b: tuple = (1.0,) * 4
+    c: tuple = (1.0,) * 4
+    settling: str = "relative"
+    band: float = 0.02
+    abs_tol: float = 0.01
+    normalise: bool = False
+    sivcl_ref: float = 1.0
+    sst_ref: float = 1.0
+    slrs_ref: float = 1.0
+
+    def __post_init__(self):
+        for n in ("a", "b", "c"):
+            object.__setattr__(self, n, _vec4(f"cost.{n}", getattr(self, n), nonneg=True))
+        _choice("cost.settling", self.settling, SETTLING_MODES)
+        object.__setattr__(self, "band", check_positive("cost.band", self.band))
+        object.__setattr__(self, "abs_tol", check_positive("cost.abs_tol", self.abs_tol))
+        _bool("cost.normalise", self.normalise)
+        for n in ("sivcl_ref", "sst_ref", "slrs_ref"):
+            object.__setattr__(self, n, check_positive(f"cost.{n}", getattr(self, n)))
+
+    def tolerances(self, e0: np.ndarray) -> np.ndarray:
+        """Settling band per output for initial errors e0 (SI units)."""
+        if self.settling == "absolute":
+            return np.full(4, self.abs_tol)
+        tol = self.band * np.abs(e0)
+        return np.where(tol > 0.0, tol, self.abs_tol)
+
+    def norms(self) -> tuple[float, float, float]:
+        """Divisors of SIVCL, SST, SLRS."""
+        if not self.normalise:
+            return (1.0, 1.0, 1.0)
+        return (self.sivcl_ref, self.sst_ref, self.slrs_ref)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Divergence limits: a flight beyond them ends with status 'diverged'."""
+
+    max_angle_deg: float = 90.0
+    max_speed_m_s: float = 100.0
+    max_rate_rad_s: float = 100.0
+    max_estimate_factor: float = math.inf
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or math.isnan(v) or v <= 0:
+                raise ConfigError(f"limits.{f.name}", v, "must be a number > 0 (inf allowed)")
+            object.__setattr__(self, f.name, float(v))
+        if self.max_angle_deg > 90.0:
+            raise ConfigError("limits.max_angle_deg", self.max_angle_deg, "must be <= 90")
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """PSO tuning (eqs. 32-39) over a box split into subregions^dim parts (Remark 2)."""
+
+    parameters: tuple = ("lambda", "gamma1", "k_d")
+    lower: tuple = (0.0, 0.0, 0.0)
+    upper: tuple = (500.0, 500.0, 500.0)
+    subregions: int = 5
+    particles: int = 8
+    iterations: int = 100
+    w0: float = 1.0
+    alpha: float = 0.99
+    xi1: float = 2.0
+    xi2: float = 2.0
+    seed: int = 0
+    dt_s: float = 1e-3
+    early_stop: bool = True
+    divergence_penalty: float = 1e9
+    chunk_size: int = 5
+
+    def __post_init__(self):
+        params = self.parameters
+        if not isinstance(params, list | tuple) or not params:
+            raise ConfigError("tuning.parameters", params, "must be a non-empty list of names")
+        allowed = [f"{g}" for g in GAIN_NAMES] + [f"{g}.{i}" for g in GAIN_NAMES for i in OUTPUTS]
+        for p in params:
+            if p not in allowed:
+                raise ConfigError("tuning.parameters", p,
+                                  "each must be a gain name (lambda, gamma1, k_d, gamma2) or "
+                                  "gain.output (e.g. gamma1.phi)")
+        object.__setattr__(self, "parameters", tuple(params))
+        for n in ("lower", "upper"):
+            v = getattr(self, n)
+            if not isinstance(v, list | tuple) or len(v) != len(params):
+                raise ConfigError(f"tuning.{n}", v, f"must be a list of {len(params)} numbers")
+            object.__setattr__(self, n, tuple(check_finite(f"tuning.{n}", x) for x in v))
+        for lo, hi in zip(self.lower, self.upper, strict=True):
+            if not hi > lo:
+                raise ConfigError("tuning.upper", list(self.upper),
+                                  f"the search box is empty or inverted: need upper > lower = "
+                                  f"{list(self.lower)}")
+        if any(x < 0 for x in self.lower):
+            raise ConfigError("tuning.lower", list(self.lower), "gains must be >= 0")
+        for n in ("subregions", "particles", "iterations", "seed", "chunk_size"):
+            v = getattr(self, n)
+            low = 0 if n in ("iterations", "seed") else 1
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ConfigError(f"tuning.{n}", v, f"must be an integer >= {low}")
+        object.__setattr__(self, "w0", check_finite("tuning.w0", self.w0))
+        object.__setattr__(self, "alpha", check_positive("tuning.alpha", self.alpha))
+        object.__setattr__(self, "xi1", check_finite("tuning.xi1", self.xi1))
+        object.__setattr__(self, "xi2", check_finite("tuning.xi2", self.xi2))
+        object.__setattr__(self, "dt_s", check_positive("tuning.dt_s", self.dt_s))
+        _bool("tuning.early_stop", self.early_stop)
+        object.__setattr__(self, "divergence_penalty",
+                           check_positive("tuning.divergence_penalty", self.divergence_penalty))
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A named set of overrides (e.g. observer on/off) run beside the base scenario."""
+
+    name: str
+    set: tuple = ()
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete flight description. See ``docs/scenario-schema.md``."""
+
+    name: str = "custom"
+    description: str = ""
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    simulation: Simulation = field(default_factory=Simulation)
+    initial: Initial = field(default_factory=Initial)
+    reference: Reference = field(default_factory=Reference)
+    gains: Gains = field(default_factory=Gains)
+    estimates: Estimates = field(default_factory=Estimates)
+    plant: Plant = field(default_factory=Plant)
+    rotors: Rotors = field(default_factory=Rotors)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    observer: Observer = field(default_factory=Observer)
+    adaptation: Adaptation = field(default_factory=Adaptation)
+    cost: Cost = field(default_factory=Cost)
+    limits: Limits = field(default_factory=Limits)
+    tuning: Tuning = field(default_factory=Tuning)
+    variants: tuple = ()
+
+    def __post_init__(self):
+        if self.rotors.limits and not self.vehicle.can_hover():
+            v = self.vehicle
+            raise ConfigError("vehicle.w_max", v.w_max,
+                              f"the vehicle cannot hover within its rotor limits: hover speed "
+                              f"{v.hover_speed:.1f} rad/s must lie in [w_min, w_max] = "
+                              f"[{v.w_min}, {v.w_max}]")
+
+    # Derived quantities ---------------------------------------------------------------------
+    @property
+    def true_params(self) -> np.ndarray:
+        """a(0) = [m, Ixx, Iyy, Izz]."""
+        v = self.vehicle
+        return np.array([v.m, v.Ixx, v.Iyy, v.Izz])
+
+    @property
+    def initial_estimates(self) -> np.ndarray:
+        """a_hat(0) = factor * a(0); also the observer's nominal model."""
+        return self.true_params * np.asarray(self.estimates.factor)
+
+    def to_dict(self) -> dict:
+        """Nested plain dict, in scenario-file form (round-trips through from_dict)."""
+        return scenario_to_dict(self)
+
+    def replace(self, **overrides) -> Scenario:
+        """Apply dotted overrides, e.g. ``replace(**{"gains.lambda": 2.0})``."""
+        return apply_overrides(self, overrides)
+
+
+_SECTIONS = {
+    "simulation": Simulation,
+    "initial": Initial,
+    "reference": Reference,
+    "gains": Gains,
+    "estimates": Estimates,
+    "plant": Plant,
+    "rotors": Rotors,
+    "disturbance": Disturbance,
+    "observer": Observer,
+    "adaptation": Adaptation,
+    "cost": Cost,
+    "limits": Limits,
+    "tuning": Tuning,
+}
+
+
+def _file_key(cls, name: str) -> str:
+    return "lambda" if (cls is Gains and name == "lambda_") else name
+
+
+def _section_from_mapping(cls, data: Any, where: str):
+    if not isinstance(data, dict):
+        raise ConfigError(where, data, "must be a table")
+    names = {_file_key(cls, f.name): f.name for f in fields(cls)}
+    kwargs = {}
+    for key, val in data.items():
+        if key not in names:
+            raise ConfigError(f"{where}.{key}", val,
+                              f"unknown key; allowed: {', '.join(sorted(names))}")
+        kwargs[names[key]] = val
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # wrong type that the dataclass did not catch itself
+        raise ConfigError(where, data, f"invalid value ({exc})") from None
+
+
+def scenario_from_dict(data: dict, base_dir: Path | None = None) -> Scenario:
+    """Build a Scenario from a nested mapping (as read from TOML). Unknown keys are errors."""
+    if not isinstance(data, dict):
+        raise ConfigError("scenario", data, "must be a table")
+    kwargs: dict = {}
+    allowed = {"name", "description", "vehicle", "variants", *_SECTIONS}
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(key, data[key], f"unknown key; allowed: {', '.join(sorted(allowed))}")
+    if "name" in data:
+        if not isinstance(data["name"], str):
+            raise ConfigError("name", data["name"], "must be a string")
+        kwargs["name"] = data["name"]
+    if "description" in data:
+        kwargs["description"] = str(data["description"])
+    veh = data.get("vehicle")
+    if veh is not None:
+        if isinstance(veh, str):
+            p = Path(veh)
+            if base_dir is not None and not p.is_absolute():
+                p = base_dir / p
+            kwargs["vehicle"] = load_vehicle(p)
+        elif isinstance(veh, dict):
+            base = {}
+            if "file" in veh:
+                p = Path(veh["file"])
+                if base_dir is not None and not p.is_absolute():
+                    p = base_dir / p
+                base = load_vehicle(p).to_dict()
+                veh = {k: v for k, v in veh.items() if k != "file"}
+            else:
+                base = Vehicle().to_dict()
+            merged = {**base, **veh}
+            kwargs["vehicle"] = vehicle_from_mapping(merged)
+        else:
+            raise ConfigError("vehicle", veh, "must be a table or a vehicle file path")
+    for sec, cls in _SECTIONS.items():
+        if sec in data:
+            kwargs[sec] = _section_from_mapping(cls, data[sec], sec)
+    if "variants" in data:
+        vs = data["variants"]
+        if not isinstance(vs, list):
+            raise ConfigError("variants", vs, "must be an array of tables [[variants]]")
+        out = []
+        for i, v in enumerate(vs):
+            if not isinstance(v, dict) or set(v) - {"name", "set"} or "name" not in v:
+                raise ConfigError(f"variants[{i}]", v, "needs 'name' and optionally 'set'")
+            st = v.get("set", {})
+            if not isinstance(st, dict):
+                raise ConfigError(f"variants[{i}].set", st, "must be a table of dotted keys")
+            out.append(Variant(name=str(v["name"]), set=tuple(_flatten(st).items())))
+        kwargs["variants"] = tuple(out)
+    return Scenario(**kwargs)
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def scenario_to_dict(sc: Scenario) -> dict:
+    """Nested plain dict of a scenario (tuples as lists), in scenario-file form."""
+    out: dict = {"name": sc.name, "description": sc.description}
+    out["vehicle"] = {k: v for k, v in sc.vehicle.to_dict().items()}
+    for sec, cls in _SECTIONS.items():
+        obj = getattr(sc, sec)
+        d = {}
+        for f in fields(cls):
+            v = getattr(obj, f.name)
+            if cls is Observer and f.name == "L" and obj.structure != "matrix":
+                continue
+            d[_file_key(cls, f.name)] = _plain(v)
+        out[sec] = d
+    if sc.variants:
+        out["variants"] = [{"name": v.name, "set": dict(v.set)} for v in sc.variants]
+    return out
+
+
+def _plain(v):
+    if isinstance(v, tuple | list):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return v
+
+
+def apply_overrides(sc: Scenario, overrides: dict) -> Scenario:
+    """Return a new Scenario with dotted-name overrides applied and everything re-validated."""
+    if not overrides:
+        return sc
+    data = copy.deepcopy(scenario_to_dict(sc))
+    for key, val in overrides.items():
+        parts = key.split(".")
+        if parts[0] in ("name", "description") and len(parts) == 1:
+            data[parts[0]] = val
+            continue
+        if len(parts) != 2 or parts[0] not in data or not isinstance(data[parts[0]], dict):
+            raise ConfigError(key, val, "unknown field; use section.field, e.g. gains.lambda")
+        sec, name = parts
+        if name not in data[sec]:
+            if sec == "observer" and name == "L":
+                pass
+            else:
+                raise ConfigError(key, val,
+                                  f"unknown field; {sec} has: {', '.join(sorted(data[sec]))}")
+        data[sec][name] = val
+    variants = data.pop("variants", None)
+    new = scenario_from_dict(data)
+    if variants is not None:
+        new = dataclasses.replace(new, variants=sc.variants)
+    return new
+
+
+def parse_value(text: str) -> Any:
+    """Parse a ``--set`` value as a TOML value (numbers, booleans, lists, strings)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def load_scenario(source: str | Path) -> Scenario:
+    """Load a built-in scenario by name (see :func:`list_scenarios`) or a TOML file."""
+    src = str(source)
+    if src in builtin_names():
+        text = resources.files("adaptquad").joinpath(f"scenarios/{src}.toml").read_text()
+        base = None
+        label = f"built-in scenario {src}"
+    else:
+        p = Path(src)
+        if not p.is_file():
+            raise ConfigError("scenario", src,
+                              f"no such file and not a built-in scenario "
+                              f"({', '.join(builtin_names())})")
+        text = p.read_text()
+        base = p.parent
+        label = str(p)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("scenario file", label, f"TOML syntax error: {exc}") from None
+    return scenario_from_dict(data, base_dir=base)
+
+
+def builtin_names() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    d = resources.files("adaptquad").joinpath("scenarios")
+    return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
+
+
+def list_scenarios() -> list[tuple[str, str]]:
+    """(name, one-line description) of every built-in scenario."""
+    return [(n, load_scenario(n).description) for n in builtin_names()]
+
+
+def to_toml(data: dict) -> str:
+    """Serialise a scenario dict (as from scenario_to_dict) to TOML text."""
+    lines: list[str] = []
+    top = {k: v for k, v in data.items() if not isinstance(v, dict) and k != "variants"}
+    for k, v in top.items():
+        lines.append(f"{k} = {_toml_value(v)}")
+    for k, v in data.items():
+        if isinstance(v, dict):
+            lines.append("")
+            lines.append(f"[{k}]")
+            for kk, vv in v.items():
+                lines.append(f"{kk} = {_toml_value(vv)}")
+    for var in data.get("variants", []):
+        lines.append("")
+        lines.append("[[variants]]")
+        lines.append(f"name = {_toml_value(var['name'])}")
+        sets = ", ".join(f'"{k}" = {_toml_value(v)}' for k, v in var["set"].items())
+        lines.append(f"set = {{ {sets} }}")
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        if math.isnan(v):
+            return "nan"
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")

@@ -1,0 +1,292 @@
+"""Simulation front end: scenario -> kernel parameter rows -> compiled batch kernel -> results.
+
+:func:`simulate` runs one flight with its trajectory recorded and returns a :class:`SimResult`;
+:func:`simulate_batch` runs many flights (different gains, parameters or initial states) in one
+call of the same kernel and returns per-flight summaries. A single flight is a batch of one.
+A flight that diverges is a result with a status, never an exception.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import expm
+
+from .kernels import layout as K
+from .kernels.flight import empty_outputs, fly_batch
+from .scenario import ANTIWINDUP, MODELS, OUTPUTS, PARAMS, Scenario
+
+GAIN_OFFSETS = {"lambda": K.P_LAMBDA, "gamma1": K.P_GAMMA1, "k_d": K.P_KD, "gamma2": K.P_GAMMA2}
+
+
+def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
+    """The kernel's parameter row for a scenario (integration step ``dt``, default the scenario's)."""
+    dt = sc.simulation.dt_s if dt is None else dt
+    P = np.zeros(K.N_P)
+    v = sc.vehicle
+    a0 = sc.true_params
+    P[K.P_M], P[K.P_IXX], P[K.P_IYY], P[K.P_IZZ] = a0
+    P[K.P_JR], P[K.P_L], P[K.P_B], P[K.P_D], P[K.P_G] = v.Jr, v.L, v.b, v.d, v.g
+    n = len(sc.plant.schedule_times_s)
+    P[K.P_NSCHED] = n
+    P[K.P_SCHED_T:K.P_SCHED_T + K.MAX_SCHEDULE] = np.inf
+    for j, (t, f) in enumerate(zip(sc.plant.schedule_times_s, sc.plant.schedule_factors,
+                                   strict=True)):
+        P[K.P_SCHED_T + j] = t
+        P[K.P_SCHED_F + 4 * j:K.P_SCHED_F + 4 * j + 4] = f
+    P[K.P_LIMITS_ON] = 1.0 if sc.rotors.limits else 0.0
+    P[K.P_WMIN], P[K.P_WMAX] = v.w_min, v.w_max
+    P[K.P_X0:K.P_X0 + 12] = sc.initial.state()
+    ahat0 = sc.initial_estimates
+    P[K.P_AHAT0:K.P_AHAT0 + 4] = ahat0
+    P[K.P_DHAT0:K.P_DHAT0 + 4] = 0.0
+    g = sc.gains
+    P[K.P_LAMBDA:K.P_LAMBDA + 4] = g.lambda_
+    P[K.P_GAMMA1:K.P_GAMMA1 + 4] = g.gamma1
+    P[K.P_KD:K.P_KD + 4] = g.k_d
+    P[K.P_GAMMA2:K.P_GAMMA2 + 4] = g.gamma2
+    P[K.P_AW_MODE] = ANTIWINDUP[sc.adaptation.antiwindup]
+    P[K.P_PROJ_LO:K.P_PROJ_LO + 4] = sc.adaptation.projection_lo * ahat0
+    P[K.P_PROJ_HI:K.P_PROJ_HI + 4] = sc.adaptation.projection_hi * ahat0
+    off, amp = sc.reference.si()
+    P[K.P_REF_OFF:K.P_REF_OFF + 4] = off
+    P[K.P_REF_AMP:K.P_REF_AMP + 4] = amp
+    P[K.P_REF_OMEGA:K.P_REF_OMEGA + 4] = sc.reference.omega_rad_s
+    P[K.P_REF_PHASE:K.P_REF_PHASE + 4] = sc.reference.phase_rad
+    dist = sc.disturbance
+    A = np.asarray(dist.A)
+    C = np.asarray(dist.C)
+    P[K.P_DIST_ON] = 1.0 if dist.enabled else 0.0
+    P[K.P_DIST_TON], P[K.P_DIST_TOFF] = dist.t_on_s, dist.t_off_s
+    P[K.P_CHI0:K.P_CHI0 + 8] = dist.chi0
+    phi = expm(A * dt)
+    phih = expm(A * (0.5 * dt))
+    P[K.P_PHI:K.P_PHI + 64] = phi.ravel()
+    P[K.P_C:K.P_C + 32] = C.ravel()
+    P[K.P_CPHIH:K.P_CPHIH + 32] = (C @ phih).ravel()
+    P[K.P_CPHI:K.P_CPHI + 32] = (C @ phi).ravel()
+    P[K.P_A:K.P_A + 64] = A.ravel()
+    obs = sc.observer
+    P[K.P_OBS_ON] = 1.0 if obs.enabled else 0.0
+    P[K.P_OBS_COMP] = 1.0 if obs.compensate else 0.0
+    P[K.P_OBS_MODEL] = MODELS[obs.model]
+    P[K.P_GAMMA_MODEL] = MODELS[obs.gamma_model]
+    P[K.P_NOMINAL:K.P_NOMINAL + 4] = ahat0
+    if obs.enabled:
+        Lv = obs.gain_matrix(A, C)
+    else:
+        Lv = np.zeros((8, 4))
+    P[K.P_LV:K.P_LV + 32] = Lv.ravel()
+    P[K.P_AMLC:K.P_AMLC + 64] = (A - Lv @ C).ravel()
+    P[K.P_ALV:K.P_ALV + 32] = (A @ Lv).ravel()
+    P[K.P_CLV:K.P_CLV + 16] = (C @ Lv).ravel()
+    cost = sc.cost
+    P[K.P_WA:K.P_WA + 4] = cost.a
+    P[K.P_WB:K.P_WB + 4] = cost.b
+    P[K.P_WC:K.P_WC + 4] = cost.c
+    qd0 = sc.reference.evaluate([0.0])[0]
+    x0 = sc.initial.state()
+    e0 = x0[2:6] - qd0
+    P[K.P_SETTLE_TOL:K.P_SETTLE_TOL + 4] = cost.tolerances(e0)
+    P[K.P_NORM:K.P_NORM + 3] = cost.norms()
+    lim = sc.limits
+    P[K.P_MAX_ANGLE] = math.radians(lim.max_angle_deg)
+    P[K.P_MAX_SPEED] = lim.max_speed_m_s
+    P[K.P_MAX_RATE] = lim.max_rate_rad_s
+    P[K.P_MAX_EST] = lim.max_estimate_factor
+    P[K.P_STOP_AT] = np.inf
+    P[K.P_PENALTY] = sc.tuning.divergence_penalty
+    P[K.P_XY_ON] = 1.0
+    return P
+
+
+def set_gains(P: np.ndarray, names, values) -> None:
+    """Write gains into parameter rows in place.
+
+    ``names`` like ``"lambda"`` (all four channels) or ``"gamma1.phi"`` (one channel);
+    ``values`` of shape (n_rows, len(names)).
+    """
+    P = np.atleast_2d(P)
+    values = np.atleast_2d(values)
+    for j, name in enumerate(names):
+        base, _, out = name.partition(".")
+        o = GAIN_OFFSETS[base]
+        if out:
+            P[:, o + OUTPUTS.index(out)] = values[:, j]
+        else:
+            P[:, o:o + 4] = values[:, j:j + 1]
+
+
+@dataclass
+class Summary:
+    """Per-flight scalar results of a batch (arrays over flights), from the kernel's online sums."""
+
+    raw: np.ndarray  # (n, N_S)
+    duration_s: float
+
+    def __len__(self) -> int:
+        return self.raw.shape[0]
+
+    @property
+    def status_code(self) -> np.ndarray:
+        return self.raw[:, K.S_STATUS].astype(int)
+
+    @property
+    def status(self) -> list[str]:
+        return [K.STATUS_NAMES[c] for c in self.status_code]
+
+    @property
+    def t_end(self) -> np.ndarray:
+        return self.raw[:, K.S_T_END]
+
+    @property
+    def final_state(self) -> np.ndarray:
+        return self.raw[:, K.S_Y:K.S_Y + K.N_Y]
+
+    @property
+    def cost(self) -> np.ndarray:
+        """J of eq. 31 (with the divergence penalty where a flight diverged)."""
+        return self.raw[:, K.S_J]
+
+    def column(self, offset: int, width: int = 1) -> np.ndarray:
+        return self.raw[:, offset:offset + width] if width > 1 else self.raw[:, offset]
+
+    def settling_times(self) -> np.ndarray:
+        """Settling time per output (eq. 29); the duration where an output never settled."""
+        last = self.raw[:, K.S_LAST_EXC:K.S_LAST_EXC + 4]
+        n = self.raw[:, K.S_N_SAMPLES]
+        tc_last = self.raw[:, K.S_T_END]  # informational
+        del tc_last, n
+        st = np.where(last < 0, 0.0, last)
+        ok = self.status_code == K.ST_OK
+        return np.where(ok[:, None], st, self.duration_s)
+
+
+@dataclass
+class SimResult:
+    """One recorded flight. Arrays are over the recorded control samples (times ``t``).
+
+    States use the 12-state order [x, y, z, phi, theta, psi, x_dot, y_dot, z_dot, phi_dot,
+    theta_dot, psi_dot] (rad for angles). Commands are held over each control period.
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    states: np.ndarray  # (n, 12)
+    estimates: np.ndarray  # (n, 4) a_hat
+    dhat_bias: np.ndarray  # (n, 4) D_hat of eq. 24
+    kappa: np.ndarray  # (n, 8)
+    chi: np.ndarray  # (n, 8)
+    reference: np.ndarray  # (n, 4)
+    reference_rate: np.ndarray  # (n, 4)
+    w_cmd: np.ndarray  # (n, 4) commanded rotor speeds (signed sqrt of M^-1 u) [rad/s]
+    w_app: np.ndarray  # (n, 4) applied rotor speeds [rad/s]
+    u_cmd: np.ndarray  # (n, 4) commanded [u1..u4]
+    u_app: np.ndarray  # (n, 4) applied [u1..u4]
+    disturbance: np.ndarray  # (n, 4) true d
+    disturbance_estimate: np.ndarray  # (n, 4) d_hat
+    true_params: np.ndarray  # (n, 4)
+    s: np.ndarray  # (n, 4)
+    lyapunov: np.ndarray  # (n,)
+    saturated: np.ndarray  # (n,) bool
+    summary: Summary = field(repr=False, default=None)
+    control_period_s: float = 1e-3
+
+    @property
+    def status(self) -> str:
+        return self.summary.status[0]
+
+    @property
+    def status_code(self) -> int:
+        return int(self.summary.status_code[0])
+
+    @property
+    def status_message(self) -> str:
+        code = self.status_code
+        t = float(self.summary.t_end[0])
+        if code == K.ST_OK:
+            return f"completed {t:g} s"
+        return f"{K.STATUS_REASONS[code]} at t = {t:.3f} s"
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """q = [z, phi, theta, psi] over time."""
+        return self.states[:, 2:6]
+
+    @property
+    def errors(self) -> np.ndarray:
+        """e = q - q_d over time."""
+        return self.outputs - self.reference
+
+    @property
+    def cost(self) -> float:
+        return float(self.summary.cost[0])
+
+
+def _run(P: np.ndarray, sim_dt: float, ratio: int, n_steps: int, n_rec: int,
+         record_every: int):
+    P = np.ascontiguousarray(np.atleast_2d(P), dtype=np.float64)
+    S, R = empty_outputs(P.shape[0], n_rec)
+    fly_batch(P, float(sim_dt), int(ratio), int(n_steps), int(record_every), S, R)
+    return S, R
+
+
+def simulate(sc: Scenario) -> SimResult:
+    """Run one flight of a scenario with its trajectory recorded."""
+    sim = sc.simulation
+    P = build_params(sc)
+    n_ctrl = -(-sim.n_steps // sim.ratio)
+    n_rec = -(-n_ctrl // sim.record_every)
+    S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every)
+    r = R[0]
+    n = int(np.sum(np.isfinite(r[:, K.R_T])))
+    r = r[:n]
+    y = r[:, K.R_Y:K.R_Y + K.N_Y]
+
+    def ch(o, w=4):
+        return r[:, o:o + w]
+
+    return SimResult(
+        scenario=sc,
+        t=r[:, K.R_T].copy(),
+        states=y[:, :12].copy(),
+        estimates=y[:, K.Y_AHAT:K.Y_AHAT + 4].copy(),
+        dhat_bias=y[:, K.Y_DHAT:K.Y_DHAT + 4].copy(),
+        kappa=y[:, K.Y_KAPPA:K.Y_KAPPA + 8].copy(),
+        chi=ch(K.R_CHI, 8).copy(),
+        reference=ch(K.R_QD).copy(),
+        reference_rate=ch(K.R_QD_DOT).copy(),
+        w_cmd=ch(K.R_W_CMD).copy(),
+        w_app=ch(K.R_W_APP).copy(),
+        u_cmd=ch(K.R_U_CMD).copy(),
+        u_app=ch(K.R_U_APP).copy(),
+        disturbance=ch(K.R_DIST).copy(),
+        disturbance_estimate=ch(K.R_DHAT).copy(),
+        true_params=ch(K.R_A_TRUE).copy(),
+        s=ch(K.R_S).copy(),
+        lyapunov=r[:, K.R_V].copy(),
+        saturated=r[:, K.R_SAT] > 0.5,
+        summary=Summary(S, sim.duration_s),
+        control_period_s=sim.control_period_s,
+    )
+
+
+def simulate_batch(P: np.ndarray, sc: Scenario, dt: float | None = None,
+                   control_period: float | None = None) -> Summary:
+    """Run many flights (rows of P, e.g. from :func:`build_params` + :func:`set_gains`) at once.
+
+    Integration step, control period and duration come from the scenario unless given.
+    """
+    sim = sc.simulation
+    dt = sim.dt_s if dt is None else dt
+    tc = sim.control_period_s if control_period is None else control_period
+    ratio = int(round(tc / dt))
+    n_steps = int(round(sim.duration_s / dt))
+    S, _ = _run(P, dt, ratio, n_steps, 0, 1)
+    return Summary(S, sim.duration_s)
+
+
+__all__ = ["simulate", "simulate_batch", "build_params", "set_gains", "SimResult", "Summary",
+           "OUTPUTS", "PARAMS"]

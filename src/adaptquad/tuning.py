@@ -1,0 +1,575 @@
+"""Subregion PSO search of the controller gains (Remark 2, section 4.3), resumable.
+
+Remark 2 of the paper: the feasible box is divided into equal subregions, the PSO of section
+3.2 searches each independently, and the best of the subregion bests is the global optimum.
+In section 4.3 the box ``[0, 500]^3`` of ``(Lambda, Gamma_1, K_D)`` is split into
+``5^3 = 125`` subregions, each searched with 8 particles and 100 iterations (808 evaluations).
+
+Paper symbol -> code name: ``Lambda, Gamma_1, K_D`` -> ``spec.names`` (e.g.
+``["lambda", "gamma1", "k_d"]``); feasible region -> ``spec.lower``, ``spec.upper``; number of
+divisions per axis (5 in the paper) -> ``spec.k``; ``J`` -> the objective.
+
+Objective
+    Any picklable callable ``objective(X, pbest) -> costs`` with ``X`` of shape ``(m, dim)``
+    (the particles of one or more swarms), ``pbest`` of shape ``(m,)`` (each row's particle's
+    current personal-best cost, ``inf`` on the initial evaluation) and ``m`` costs returned. It
+    may stop a row early and return any value ``>= pbest`` for it (that never becomes a best).
+    Each row's cost must depend on that row only (per-row pure).
+
+Determinism
+    Subregion ``i`` (order of :func:`split_box`) gets child ``i`` of
+    ``SeedSequence(spec.seed).spawn(n_subregions)``, whatever the executor, worker count,
+    ``chunk_size`` or resume. A task is a chunk of subregions whose swarms advance in lockstep
+    (one objective call per iteration for the whole chunk); as every swarm has its own
+    generator and the objective is per-row pure, results are identical bit for bit.
+
+Output folder (``out_dir``)
+    ``spec.json`` (written first), ``subregions/NNNN.json`` + ``subregions/NNNN.npz`` (one
+    per finished subregion, each written atomically: temporary file then ``os.replace``; the
+    ``.npz`` holds ``positions`` (iters+1, n, dim) and ``costs`` (iters+1, n); the ``.json`` is
+    written last and marks the subregion finished) and ``result.json`` at the end. Calling
+    :func:`run_tuning` again on the folder with the same spec loads the finished subregions and
+    runs only the others. ``chunk_size`` is not part of the spec's identity (it does not change
+    results).
+
+JSON and non-finite numbers
+    JSON has no inf/nan, so non-finite floats (e.g. the best cost of a subregion where every
+    flight failed) are written as the strings ``"inf"``, ``"-inf"`` and ``"nan"`` and read back
+    as floats by :func:`json_float`. Finite floats round-trip exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError, ResultExistsError
+from .parallel import Executor, SerialExecutor
+from .pso import PSOResult, ParticleSwarm, _check_int, _check_real, check_box
+
+__all__ = [
+    "PAPER_NAMES",
+    "TuningSpec",
+    "SubregionResult",
+    "TuningResult",
+    "split_box",
+    "run_tuning",
+    "run_chunk",
+    "load_tuning",
+    "json_float",
+]
+
+#: Names of the gains searched in the paper: (Lambda, Gamma_1, K_D).
+PAPER_NAMES = ("lambda", "gamma1", "k_d")
+
+Objective = Callable[[np.ndarray, np.ndarray], Any]
+
+
+# --------------------------------------------------------------------------- JSON helpers
+def _jf(x: float) -> float | str:
+    """Float for JSON: finite as is, otherwise ``"inf"``, ``"-inf"`` or ``"nan"``."""
+    x = float(x)
+    if math.isfinite(x):
+        return x
+    return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+
+
+def json_float(v: Any) -> float:
+    """Read a float written by this module (number, ``"inf"``, ``"-inf"``, ``"nan"``, null=nan)."""
+    if v is None:
+        return math.nan
+    return float(v)  # float("inf"), float("nan") accept the strings
+
+
+def _write_atomic(path: Path, write: Callable[[Any], None], mode: str = "w") -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
+    _write_atomic(path, lambda fh: fh.write(text))
+
+
+# --------------------------------------------------------------------------- spec
+@dataclass(frozen=True)
+class TuningSpec:
+    """What to search and how (everything that determines the results).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Names of the searched parameters, e.g. ``("lambda", "gamma1", "k_d")``.
+    lower, upper : tuple of float
+        Feasible box (``[0, 500]^3`` in the paper).
+    k : int
+        Divisions per axis; ``k**dim`` subregions (5 -> 125 in the paper).
+    n_particles, max_iter, w0, alpha, xi1, xi2
+        PSO settings (section 4.3 defaults).
+    seed : int
+        Root of the ``SeedSequence`` spawned once per subregion.
+    chunk_size : int
+        Subregions advanced together in one task (does not change results).
+    metadata : dict
+        JSON-serialisable description of the objective (scenario, weights, ...). It is part of
+        the identity checked on resume, so a folder is never resumed with another objective
+        that declares different metadata.
+    """
+
+    names: tuple[str, ...]
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    k: int = 5
+    n_particles: int = 8
+    max_iter: int = 100
+    w0: float = 1.0
+    alpha: float = 0.99
+    xi1: float = 2.0
+    xi2: float = 2.0
+    seed: int = 0
+    chunk_size: int = 1
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        names = self.names
+        if isinstance(names, str) or not all(isinstance(n, str) and n for n in names):
+            raise ConfigError("tuning.names", names, "must be a list of non-empty strings")
+        names = tuple(names)
+        if len(set(names)) != len(names):
+            raise ConfigError("tuning.names", list(names), "must be distinct")
+        lo, hi = check_box(self.lower, self.upper, "tuning.box")
+        if lo.size != len(names):
+            raise ConfigError(
+                "tuning.box", (lo.tolist(), hi.tolist()), f"must have {len(names)} dimensions"
+            )
+        set_ = object.__setattr__
+        set_(self, "names", names)
+        set_(self, "lower", tuple(float(v) for v in lo))
+        set_(self, "upper", tuple(float(v) for v in hi))
+        set_(self, "k", _check_int("tuning.k", self.k, 1))
+        set_(self, "n_particles", _check_int("tuning.n_particles", self.n_particles, 1))
+        set_(self, "max_iter", _check_int("tuning.max_iter", self.max_iter, 0))
+        set_(self, "w0", _check_real("tuning.w0", self.w0))
+        set_(self, "alpha", _check_real("tuning.alpha", self.alpha))
+        set_(self, "xi1", _check_real("tuning.xi1", self.xi1, minimum=0.0))
+        set_(self, "xi2", _check_real("tuning.xi2", self.xi2, minimum=0.0))
+        set_(self, "seed", _check_int("tuning.seed", self.seed, 0))
+        set_(self, "chunk_size", _check_int("tuning.chunk_size", self.chunk_size, 1))
+        if not isinstance(self.metadata, dict):
+            raise ConfigError("tuning.metadata", self.metadata, "must be a dict")
+        try:
+            meta = json.loads(json.dumps(self.metadata, allow_nan=False))
+        except (TypeError, ValueError):
+            raise ConfigError(
+                "tuning.metadata", self.metadata, "must be JSON-serialisable"
+            ) from None
+        set_(self, "metadata", meta)
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> TuningSpec:
+        """Section 4.3: ``[0, 500]^3`` of (Lambda, Gamma_1, K_D), 125 subregions, 8 x 100."""
+        kw: dict[str, Any] = dict(names=PAPER_NAMES, lower=(0.0,) * 3, upper=(500.0,) * 3, k=5)
+        kw.update(overrides)
+        return cls(**kw)
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
+
+    @property
+    def n_subregions(self) -> int:
+        return self.k**self.dim
+
+    @property
+    def evaluations_per_subregion(self) -> int:
+        return self.n_particles * (self.max_iter + 1)
+
+    def to_json_dict(self) -> dict[str, Any]:
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["names"] = list(self.names)
+        d["lower"] = list(self.lower)
+        d["upper"] = list(self.upper)
+        return d
+
+    @classmethod
+    def from_json_dict(cls, d: dict[str, Any]) -> TuningSpec:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ConfigError("tuning", sorted(unknown), f"unknown keys; allowed: {sorted(known)}")
+        return cls(**d)
+
+    def identity(self) -> dict[str, Any]:
+        """The fields that determine the results (all but ``chunk_size``)."""
+        d = self.to_json_dict()
+        del d["chunk_size"]
+        return d
+
+    def subregions(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        return split_box(self.lower, self.upper, self.k)
+
+    def seeds(self) -> list[np.random.SeedSequence]:
+        return np.random.SeedSequence(self.seed).spawn(self.n_subregions)
+
+
+def split_box(lower: Any, upper: Any, k: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Split a box into ``k`` equal parts per axis: ``k**dim`` subregions ``(lo, hi)``.
+
+    Order: C order over the axes (axis 0 slowest), i.e. subregion number
+    ``i = sum_a idx_a * k**(dim-1-a)`` has, on axis ``a``, the cell ``idx_a`` whose edges are
+    ``lower + (upper - lower) * idx_a / k`` and ``... * (idx_a + 1) / k``. Adjacent cells share
+    the exact same float edge, and the outer edges are exactly ``lower`` and ``upper``.
+
+    Raises
+    ------
+    ConfigError
+        ``tuning.k`` unless ``k`` is an integer >= 1, ``tuning.box`` unless the box is finite
+        with ``lower < upper``.
+    """
+    k = _check_int("tuning.k", k, 1)
+    lo, hi = check_box(lower, upper, "tuning.box")
+    steps = np.arange(k + 1) / k
+    edges = lo[None, :] + (hi - lo)[None, :] * steps[:, None]  # (k+1, dim)
+    edges[0], edges[-1] = lo, hi
+    out = []
+    for idx in np.ndindex(*([k] * lo.size)):
+        ii = np.array(idx)
+        axes = np.arange(lo.size)
+        out.append((edges[ii, axes].copy(), edges[ii + 1, axes].copy()))
+    return out
+
+
+# --------------------------------------------------------------------------- results
+@dataclass
+class SubregionResult:
+    """Best of one subregion, with the full PSO history (a :class:`PSOResult` in ``pso``)."""
+
+    index: int
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    pso: PSOResult
+
+    @property
+    def best_position(self) -> np.ndarray:
+        return self.pso.x
+
+    @property
+    def best_cost(self) -> float:
+        return float(self.pso.fun)
+
+    @property
+    def n_evaluations(self) -> int:
+        return int(self.pso.nfev)
+
+    @property
+    def history(self) -> np.ndarray:
+        """Best cost after the initial evaluation and after each iteration."""
+        return self.pso.history_best_cost
+
+    @property
+    def best_gains(self) -> dict[str, float]:
+        return {n: float(v) for n, v in zip(self.names, self.pso.x, strict=True)}
+
+    @property
+    def bounds(self) -> list[list[float]]:
+        return [[float(a), float(b)] for a, b in zip(self.lower, self.upper, strict=True)]
+
+    def to_json_dict(self, *, full: bool = True) -> dict[str, Any]:
+        d: dict[str, Any] = {
+            "index": self.index,
+            "bounds": self.bounds,
+            "best_gains": self.best_gains,
+            "best_position": [float(v) for v in self.pso.x],
+            "best_cost": _jf(self.best_cost),
+            "n_evaluations": self.n_evaluations,
+            "history": [_jf(v) for v in self.history],
+        }
+        if full:
+            d["nit"] = int(self.pso.nit)
+            d["message"] = self.pso.message
+            d["names"] = list(self.names)
+            d["history_file"] = f"{self.index:04d}.npz"
+        return d
+
+
+@dataclass
+class TuningResult:
+    """Global best over the subregions (lowest cost, ties -> lowest index) and all records."""
+
+    best_gains: dict[str, float]
+    best_position: np.ndarray
+    best_cost: float
+    best_subregion: int
+    n_evaluations: int
+    seed: int
+    spec: TuningSpec
+    subregions: list[SubregionResult]
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (that of ``result.json``).
+
+        The spec is stored without ``chunk_size``, an execution setting like the executor, so
+        the content does not depend on how the run was executed.
+        """
+        return {
+            "best_gains": dict(self.best_gains),
+            "best_position": [float(v) for v in self.best_position],
+            "best_cost": _jf(self.best_cost),
+            "best_subregion": self.best_subregion,
+            "n_evaluations": self.n_evaluations,
+            "seed": self.seed,
+            "spec": self.spec.identity(),
+            "subregions": [s.to_json_dict(full=False) for s in self.subregions],
+        }
+
+
+def _combine(spec: TuningSpec, subs: list[SubregionResult]) -> TuningResult:
+    subs = sorted(subs, key=lambda s: s.index)
+    costs = np.array([s.best_cost for s in subs])
+    costs[~np.isfinite(costs)] = np.inf
+    best = int(np.argmin(costs))  # first (lowest index) on ties
+    b = subs[best]
+    return TuningResult(
+        best_gains=b.best_gains,
+        best_position=b.best_position.copy(),
+        best_cost=b.best_cost,
+        best_subregion=b.index,
+        n_evaluations=sum(s.n_evaluations for s in subs),
+        seed=spec.seed,
+        spec=spec,
+        subregions=subs,
+    )
+
+
+# --------------------------------------------------------------------------- the task
+def run_chunk(task: tuple[TuningSpec, Objective, list[int]]) -> list[SubregionResult]:
+    """Search the subregions ``indices`` of ``spec`` in lockstep (one task of the executor).
+
+    Every iteration the chunk's swarms' ``ask()`` are stacked into one matrix, the objective is
+    called once on it, and the costs are split back and told to each swarm.
+    """
+    spec, objective, indices = task
+    boxes = spec.subregions()
+    seeds = spec.seeds()
+    settings = dict(
+        n_particles=spec.n_particles, w0=spec.w0, alpha=spec.alpha, xi1=spec.xi1, xi2=spec.xi2
+    )
+    swarms = [ParticleSwarm(*boxes[i], rng=seeds[i], **settings) for i in indices]
+    n = spec.n_particles
+    for _ in range(spec.max_iter + 1):  # initial evaluation, then max(t) iterations
+        X = np.concatenate([s.ask() for s in swarms])
+        pbest = np.concatenate([s.personal_best_cost for s in swarms])
+        costs = np.asarray(objective(X, pbest), dtype=float)
+        if costs.shape != (X.shape[0],):
+            raise ConfigError(
+                "objective", costs.shape, f"must return one cost per row, shape ({X.shape[0]},)"
+            )
+        for j, s in enumerate(swarms):
+            s.tell(costs[j * n : (j + 1) * n])
+    msg = "Maximum number of iterations reached."
+    return [
+        SubregionResult(i, spec.names, boxes[i][0], boxes[i][1], s.result(msg))
+        for i, s in zip(indices, swarms, strict=True)
+    ]
+
+
+# --------------------------------------------------------------------------- storage
+def _sub_paths(out_dir: Path, i: int) -> tuple[Path, Path]:
+    d = out_dir / "subregions"
+    return d / f"{i:04d}.json", d / f"{i:04d}.npz"
+
+
+def _save_subregion(out_dir: Path, r: SubregionResult) -> None:
+    jpath, npath = _sub_paths(out_dir, r.index)
+
+    def write_npz(fh: Any) -> None:
+        np.savez(fh, positions=r.pso.history_positions, costs=r.pso.history_costs)
+
+    _write_atomic(npath, write_npz, mode="wb")
+    _write_json(jpath, r.to_json_dict())  # last: marks the subregion finished
+
+
+def _load_subregion(out_dir: Path, spec: TuningSpec, i: int) -> SubregionResult | None:
+    """A finished subregion from disk, or None if absent, incomplete or inconsistent."""
+    jpath, npath = _sub_paths(out_dir, i)
+    if not (jpath.is_file() and npath.is_file()):
+        return None
+    try:
+        d = json.loads(jpath.read_text())
+        with np.load(npath) as z:
+            positions, costs = z["positions"], z["costs"]
+    except (OSError, ValueError, KeyError):
+        return None
+    lo, hi = split_box(spec.lower, spec.upper, spec.k)[i]
+    expected = [[float(a), float(b)] for a, b in zip(lo, hi, strict=True)]
+    shape = (spec.max_iter + 1, spec.n_particles)
+    if (
+        d.get("index") != i
+        or d.get("bounds") != expected
+        or positions.shape != (*shape, spec.dim)
+        or costs.shape != shape
+    ):
+        return None
+    pso = PSOResult(
+        x=np.array(d["best_position"], dtype=float),
+        fun=json_float(d["best_cost"]),
+        nit=int(d["nit"]),
+        nfev=int(d["n_evaluations"]),
+        history_best_cost=np.array([json_float(v) for v in d["history"]]),
+        history_positions=positions,
+        history_costs=costs,
+        message=d.get("message", ""),
+        success=bool(math.isfinite(json_float(d["best_cost"]))),
+    )
+    return SubregionResult(i, spec.names, lo, hi, pso)
+
+
+def _prepare_dir(out_dir: Path, spec: TuningSpec, force: bool) -> None:
+    spec_path = out_dir / "spec.json"
+    ours = [spec_path, out_dir / "result.json", out_dir / "subregions"]
+    if spec_path.exists():
+        try:
+            old = TuningSpec.from_json_dict(json.loads(spec_path.read_text())).identity()
+        except (OSError, ValueError, TypeError):
+            old = None
+        if old != spec.identity():
+            if not force:
+                raise ResultExistsError(
+                    f"{out_dir} holds a tuning run with a different spec ({spec_path}); "
+                    "use another folder, or force=True (--force) to delete it and start over"
+                )
+            _clear(ours)
+    elif any(p.exists() for p in ours[1:]):
+        if not force:
+            raise ResultExistsError(
+                f"{out_dir} holds tuning results without a spec.json; use another folder, "
+                "or force=True (--force) to delete them"
+            )
+        _clear(ours)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _write_json(spec_path, spec.to_json_dict())
+
+
+def _clear(paths: Sequence[Path]) -> None:
+    for p in paths:
+        if p.is_dir():
+            shutil.rmtree(p)
+        elif p.exists():
+            p.unlink()
+
+
+# --------------------------------------------------------------------------- driver
+def run_tuning(
+    spec: TuningSpec,
+    objective: Objective,
+    out_dir: str | os.PathLike[str] | None = None,
+    executor: Executor | None = None,
+    progress: Callable[[int, int], Any] | None = None,
+    *,
+    force: bool = False,
+) -> TuningResult:
+    """Search every subregion of ``spec`` and return the global best (Remark 2).
+
+    Parameters
+    ----------
+    spec : TuningSpec
+    objective : callable
+        ``objective(X, pbest) -> costs`` (see the module docstring); picklable for process or
+        Dask executors.
+    out_dir : path, optional
+        Folder for ``spec.json``, ``subregions/`` and ``result.json``. If it already holds a
+        run of the same spec (``chunk_size`` aside), finished subregions are loaded, not rerun.
+    executor : Executor, optional
+        Default :class:`~adaptquad.parallel.SerialExecutor`. An executor passed in is not
+        closed here (use it as a context manager), but its outstanding tasks are cancelled if
+        the run is interrupted.
+    progress : callable, optional
+        ``progress(n_done, n_total)`` after each finished subregion (``n_done`` counts
+        subregions loaded from ``out_dir`` too).
+    force : bool
+        Delete a previous run with a different spec found in ``out_dir`` instead of raising.
+
+    Raises
+    ------
+    ResultExistsError
+        ``out_dir`` holds a run of a different spec and ``force`` is false.
+    KeyboardInterrupt
+        Re-raised after the executor's tasks are stopped; finished subregions stay on disk.
+    """
+    if not isinstance(spec, TuningSpec):
+        raise ConfigError("spec", type(spec).__name__, "must be a TuningSpec")
+    total = spec.n_subregions
+    done: dict[int, SubregionResult] = {}
+    path = Path(out_dir) if out_dir is not None else None
+    if path is not None:
+        _prepare_dir(path, spec, force)
+        for i in range(total):
+            r = _load_subregion(path, spec, i)
+            if r is not None:
+                done[i] = r
+    todo = [i for i in range(total) if i not in done]
+    chunks = [todo[j : j + spec.chunk_size] for j in range(0, len(todo), spec.chunk_size)]
+    tasks = [(spec, objective, c) for c in chunks]
+
+    own = executor is None
+    ex = SerialExecutor() if own else executor
+    try:
+        results = ex.map_unordered(run_chunk, tasks)
+        try:
+            for _, chunk_results in results:
+                for r in chunk_results:
+                    if path is not None:
+                        _save_subregion(path, r)
+                    done[r.index] = r
+                    if progress is not None:
+                        progress(len(done), total)
+        finally:
+            results.close()  # stops outstanding tasks if we leave early
+    finally:
+        if own:
+            ex.close()
+
+    result = _combine(spec, list(done.values()))
+    if path is not None:
+        _write_json(path / "result.json", result.to_json_dict())
+    return result
+
+
+def load_tuning(out_dir: str | os.PathLike[str]) -> TuningResult:
+    """Load a finished run (``spec.json`` and every subregion) from ``out_dir``."""
+    path = Path(out_dir)
+    spec_path = path / "spec.json"
+    if not spec_path.is_file():
+        raise ConfigError("out_dir", str(path), "holds no spec.json (not a tuning folder)")
+    spec = TuningSpec.from_json_dict(json.loads(spec_path.read_text()))
+    subs = []
+    for i in range(spec.n_subregions):
+        r = _load_subregion(path, spec, i)
+        if r is None:
+            raise ConfigError(
+                "out_dir", str(path), f"subregion {i} is missing or incomplete: run it again"
+            )
+        subs.append(r)
+    return _combine(spec, subs)
