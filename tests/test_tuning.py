@@ -72,6 +72,11 @@ class NaNSometimes(Rastrigin):
         return np.where(X[:, 0] > 0.5, np.nan, f)
 
 
+class BadShape:
+    def __call__(self, X, pbest):
+        return np.zeros(len(X) + 1)
+
+
 class Sphere:
     """Sphere centred at ``centre`` (per-row pure)."""
 
@@ -133,7 +138,7 @@ def test_split_box_edges_exact_and_k1():
     # adjacent cells share edges exactly; outer edges are exactly the box
     assert boxes[0][1][1] == boxes[1][0][1]
     assert boxes[2][1][1] == 0.7 and boxes[6][1][0] == 1.0
-    (lo, hi), = split_box([0, 1], [2, 3], 1)
+    ((lo, hi),) = split_box([0, 1], [2, 3], 1)
     np.testing.assert_array_equal(lo, [0, 1])
     np.testing.assert_array_equal(hi, [2, 3])
 
@@ -242,9 +247,12 @@ def test_executors_give_identical_results(tmp_path):
     with ProcessExecutor(2) as ex:
         pr = run_tuning(spec, obj, executor=ex, out_dir=tmp_path / "proc")
     assert_same(ref, pr)
-    with distributed.LocalCluster(
-        n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
-    ) as cluster, distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         with DaskExecutor(client=client) as ex:
             dr = run_tuning(spec, obj, executor=ex)
     assert_same(ref, dr)
@@ -266,6 +274,37 @@ def test_make_executor():
 
 def _square(x):
     return x * x
+
+
+def _numba_env(_):
+    return os.environ.get("NUMBA_NUM_THREADS")
+
+
+def test_worker_numba_threads():
+    with ProcessExecutor(2) as ex:
+        got = dict(ex.map_unordered(_numba_env, [0, 1]))
+    assert got == {0: str(max(1, os.cpu_count() // 2)), 1: str(max(1, os.cpu_count() // 2))}
+
+
+def test_dask_missing_is_config_error(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # makes "import distributed" fail
+    with pytest.raises(ConfigError, match=r"pip install 'adaptquad\[dask\]'"):
+        make_executor(dask="tcp://127.0.0.1:8786")
+
+
+def test_worker_exception_propagates_and_pool_recovers():
+    with ProcessExecutor(2) as ex:
+        with pytest.raises(ConfigError, match="objective"):
+            run_tuning(small_spec(), BadShape(), executor=ex)
+        assert dict(ex.map_unordered(_square, [4])) == {0: 16}
+        with pytest.raises(ZeroDivisionError):  # picklable exceptions keep their type
+            dict(ex.map_unordered(_inverse, [1, 0, 2]))
+
+
+def _inverse(x):
+    return 1 / x
 
 
 def _slow_square(x):
@@ -325,8 +364,11 @@ def test_resume_after_deleting_two_subregions(tmp_path):
     os.remove(tmp_path / "subregions" / "0002.json")
     os.remove(tmp_path / "subregions" / "0006.npz")
     obj = Counting()
-    again = run_tuning(spec.__class__(**{**spec.to_json_dict(), "chunk_size": 2}), obj,
-                       out_dir=tmp_path)
+    again = run_tuning(
+        small_spec(chunk_size=2),
+        obj,
+        out_dir=tmp_path,  # other chunking: same results
+    )
     assert obj.calls == 11 and obj.rows == 2 * 4 * 11  # only the two missing ones, as one chunk
     assert result_json(tmp_path) == before
     assert_same(again, run_tuning(spec, Rastrigin()))

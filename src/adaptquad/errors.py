@@ -20,6 +20,9 @@ class ConfigError(AdaptquadError, ValueError):
         self.allowed = allowed
         super().__init__(f"{field} = {value!r}: {allowed}")
 
+    def __reduce__(self):
+        return (type(self), (self.field, self.value, self.allowed))
+
 
 class ResultExistsError(AdaptquadError):
     """An output folder already holds results and overwriting was not asked for."""

@@ -8,7 +8,10 @@ completes (not in submission order), so the caller can save every result at once
             save(i, res)
 
 ``fn`` and the tasks must be picklable (top-level functions / classes) for the process and
-Dask executors. Tasks must be pure: the results never depend on the executor.
+Dask executors, and importable in the workers (Dask workers need adaptquad installed). Workers
+are started with "forkserver" (else "spawn"), never "fork", so a script using
+:class:`ProcessExecutor` needs the usual ``if __name__ == "__main__":`` guard. Tasks must be
+pure: the results never depend on the executor.
 
 Closing: executors are context managers. Leaving the ``with`` block (normally, on an error or
 on ``KeyboardInterrupt``) cancels outstanding tasks and shuts the pool down; the process pool
@@ -21,9 +24,13 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import pickle
 import signal
+import traceback
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 from .errors import ConfigError
@@ -53,6 +60,47 @@ def _worker_init(n_threads: int) -> None:
         numba.set_num_threads(min(n_threads, numba.config.NUMBA_NUM_THREADS))
     # The parent handles KeyboardInterrupt and terminates the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@dataclass
+class _TaskFailure:
+    """An exception of a worker that cannot cross a process boundary (returned, not raised)."""
+
+    kind: str
+    message: str
+    traceback: str
+    config: tuple | None  # (field, value, allowed) of a ConfigError
+
+
+def _run_task(fn: Callable[[Any], Any], task: Any) -> Any:
+    """Run ``fn(task)`` in a worker; return unpicklable exceptions as a :class:`_TaskFailure`.
+
+    (``ConfigError`` has a 3-argument constructor, so the default exception pickling fails.)
+    """
+    try:
+        return fn(task)
+    except Exception as exc:
+        try:
+            pickle.loads(pickle.dumps(exc))
+        except Exception:
+            config = None
+            if isinstance(exc, ConfigError):
+                try:
+                    config = pickle.loads(pickle.dumps((exc.field, exc.value, exc.allowed)))
+                except Exception:
+                    config = (exc.field, repr(exc.value), exc.allowed)
+            return _TaskFailure(type(exc).__name__, str(exc), traceback.format_exc(), config)
+        raise
+
+
+def _unwrap(result: Any) -> Any:
+    if isinstance(result, _TaskFailure):
+        if result.config is not None:
+            raise ConfigError(*result.config)
+        raise RuntimeError(
+            f"task failed in a worker: {result.kind}: {result.message}\n{result.traceback}"
+        )
+    return result
 
 
 class Executor:
@@ -127,14 +175,15 @@ class ProcessExecutor(Executor):
         self, fn: Callable[[Any], Any], tasks: Iterable[Any]
     ) -> Iterator[tuple[int, Any]]:
         pool = self._get_pool()
-        futures: dict[Future, int] = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
+        run = partial(_run_task, fn)
+        futures: dict[Future, int] = {pool.submit(run, t): i for i, t in enumerate(tasks)}
         pending = set(futures)
         finished = False
         try:
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in sorted(done, key=futures.__getitem__):
-                    yield futures[fut], fut.result()
+                    yield futures[fut], _unwrap(fut.result())
             finished = True
         finally:
             if not finished:  # error, interrupt or abandoned iterator: stop everything now
@@ -211,12 +260,13 @@ class DaskExecutor(Executor):
     ) -> Iterator[tuple[int, Any]]:
         distributed = _import_distributed()
         client = self._client
-        futures = [client.submit(fn, t, pure=False) for t in tasks]
+        run = partial(_run_task, fn)
+        futures = [client.submit(run, t, pure=False) for t in tasks]
         index = {f.key: i for i, f in enumerate(futures)}
         finished = False
         try:
             for fut in distributed.as_completed(futures):
-                yield index[fut.key], fut.result()
+                yield index[fut.key], _unwrap(fut.result())
             finished = True
         finally:
             if not finished:

@@ -99,7 +99,8 @@ class Vehicle:
 
     def scaled(self, factors) -> Vehicle:
         """Vehicle with m, Ixx, Iyy, Izz multiplied by four factors (a scalar applies to all)."""
-        f = [float(factors)] * 4 if isinstance(factors, int | float) else [float(x) for x in factors]
+        scalar = isinstance(factors, int | float)
+        f = [float(factors)] * 4 if scalar else [float(x) for x in factors]
         return replace(self, m=self.m * f[0], Ixx=self.Ixx * f[1], Iyy=self.Iyy * f[2],
                        Izz=self.Izz * f[3])
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -113,7 +113,6 @@ class PSOResult:
     history_costs: np.ndarray
     message: str = ""
     success: bool = True
-    extra: dict = field(default_factory=dict)
 
 
 class ParticleSwarm:
@@ -331,7 +330,9 @@ def pso_minimize(
         swarm.tell(evaluate(swarm.ask()))  # Steps 2-7
         if callback is not None:
             info = OptimizeResult(
-                x=swarm.best_position, fun=swarm.best_cost, nit=swarm.iteration,
+                x=swarm.best_position,
+                fun=swarm.best_cost,
+                nit=swarm.iteration,
                 nfev=swarm.n_evaluations,
             )
             if callback(info) is True:

@@ -162,7 +162,7 @@ class Initial:
 
 @dataclass(frozen=True)
 class Reference:
-    """q_d(t) = offset + amplitude sin(omega t + phase) per output [z (m), phi, theta, psi (deg)]."""
+    """q_d(t) = offset + amplitude sin(omega t + phase); z in m, phi, theta, psi in deg."""
 
     offset: tuple = (1.0, 0.0, 0.0, 0.0)
     amplitude: tuple = (0.0, 0.0, 0.0, 0.0)

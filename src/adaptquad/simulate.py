@@ -22,7 +22,7 @@ GAIN_OFFSETS = {"lambda": K.P_LAMBDA, "gamma1": K.P_GAMMA1, "k_d": K.P_KD, "gamm
 
 
 def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
-    """The kernel's parameter row for a scenario (integration step ``dt``, default the scenario's)."""
+    """The kernel parameter row for a scenario (integration step ``dt``; default: the scenario)."""
     dt = sc.simulation.dt_s if dt is None else dt
     P = np.zeros(K.N_P)
     v = sc.vehicle
@@ -82,6 +82,7 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_AMLC:K.P_AMLC + 64] = (A - Lv @ C).ravel()
     P[K.P_ALV:K.P_ALV + 32] = (A @ Lv).ravel()
     P[K.P_CLV:K.P_CLV + 16] = (C @ Lv).ravel()
+    P[K.P_OBS_BLOCK] = 1.0 if _is_block(A, C, Lv) else 0.0
     cost = sc.cost
     P[K.P_WA:K.P_WA + 4] = cost.a
     P[K.P_WB:K.P_WB + 4] = cost.b
@@ -100,6 +101,18 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_PENALTY] = sc.tuning.divergence_penalty
     P[K.P_XY_ON] = 1.0
     return P
+
+
+def _is_block(A: np.ndarray, C: np.ndarray, Lv: np.ndarray) -> bool:
+    """True when A, C, Lv couple only the two exosystem states of each channel."""
+    mask = np.zeros((8, 8), dtype=bool)
+    cmask = np.zeros((4, 8), dtype=bool)
+    lmask = np.zeros((8, 4), dtype=bool)
+    for i in range(4):
+        mask[2 * i:2 * i + 2, 2 * i:2 * i + 2] = True
+        cmask[i, 2 * i:2 * i + 2] = True
+        lmask[2 * i:2 * i + 2, i] = True
+    return bool(np.all(A[~mask] == 0) and np.all(C[~cmask] == 0) and np.all(Lv[~lmask] == 0))
 
 
 def set_gains(P: np.ndarray, names, values) -> None:
@@ -233,10 +246,17 @@ def _run(P: np.ndarray, sim_dt: float, ratio: int, n_steps: int, n_rec: int,
     return S, R
 
 
-def simulate(sc: Scenario) -> SimResult:
-    """Run one flight of a scenario with its trajectory recorded."""
+def simulate(sc: Scenario, gains: dict | None = None) -> SimResult:
+    """Run one flight of a scenario with its trajectory recorded.
+
+    ``gains`` (name -> value, names as in ``tuning.parameters``, e.g. ``{"lambda": 0.8}``)
+    overrides the scenario's gains without the > 0 check of scenario files, so that tuned gains
+    on the wall of a search box that includes 0 can be flown.
+    """
     sim = sc.simulation
     P = build_params(sc)
+    if gains:
+        set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float))
     n_ctrl = -(-sim.n_steps // sim.ratio)
     n_rec = -(-n_ctrl // sim.record_every)
     S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every)

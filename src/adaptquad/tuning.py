@@ -54,7 +54,7 @@ import numpy as np
 
 from .errors import ConfigError, ResultExistsError
 from .parallel import Executor, SerialExecutor
-from .pso import PSOResult, ParticleSwarm, _check_int, _check_real, check_box
+from .pso import ParticleSwarm, PSOResult, _check_int, _check_real, check_box
 
 __all__ = [
     "PAPER_NAMES",

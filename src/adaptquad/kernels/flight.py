@@ -27,7 +27,6 @@ from .layout import (
     N_R,
     N_S,
     N_Y,
-    P_A,
     P_AHAT0,
     P_ALV,
     P_AMLC,
@@ -64,6 +63,7 @@ from .layout import (
     P_NOMINAL,
     P_NORM,
     P_NSCHED,
+    P_OBS_BLOCK,
     P_OBS_COMP,
     P_OBS_MODEL,
     P_OBS_ON,
@@ -168,75 +168,8 @@ def signed_sqrt(x):
 
 
 # ------------------------------------------------------------------------------------------------
-# Reference q_d(t) = offset + amplitude sin(omega t + phase), with derivatives
-# ------------------------------------------------------------------------------------------------
-@njit(**_JIT)
-def reference(P, t, qd, qd1, qd2):
-    for i in range(4):
-        amp = P[P_REF_AMP + i]
-        if amp == 0.0:
-            qd[i] = P[P_REF_OFF + i]
-            qd1[i] = 0.0
-            qd2[i] = 0.0
-        else:
-            w = P[P_REF_OMEGA + i]
-            arg = w * t + P[P_REF_PHASE + i]
-            sn = math.sin(arg)
-            cs = math.cos(arg)
-            qd[i] = P[P_REF_OFF + i] + amp * sn
-            qd1[i] = amp * w * cs
-            qd2[i] = -amp * w * w * sn
-
-
-# ------------------------------------------------------------------------------------------------
 # The adaptive controller (eqs. 14, 20, 21, 23, 24 with errata 1-3, 15)
 # ------------------------------------------------------------------------------------------------
-@njit(**_JIT)
-def regressor_terms(P, y, qd, qd1, qd2, s, qr1, qr2):
-    """s = e_dot + Lambda e; q_r_dot = q_d_dot - Lambda e; q_r_ddot = q_d_ddot - Lambda e_dot."""
-    for i in range(4):
-        lam = P[P_LAMBDA + i]
-        e = y[2 + i] - qd[i]
-        e1 = y[8 + i] - qd1[i]
-        s[i] = e1 + lam * e
-        qr1[i] = qd1[i] - lam * e
-        qr2[i] = qd2[i] - lam * e1
-
-
-@njit(**_JIT)
-def adaptation_rate(P, y, g, s, qr1, qr2, frozen, da):
-    """a_hat_dot = -Gamma1 Y^T s (eq. 23) with the corrected regressor Y of eq. 20.
-
-    Y a = H q_r_ddot + C_I(eta_dot) q_r_dot + G with H = diag(m, Ixx, Iyy, Izz),
-    C_I = -S(I eta_dot) (errata 3) and G = [m g, 0, 0, 0] (errata 2).
-    """
-    if frozen:
-        for i in range(4):
-            da[i] = 0.0
-        return
-    p = y[9]
-    q = y[10]
-    r = y[11]
-    pr = qr1[1]
-    qrr = qr1[2]
-    rr = qr1[3]
-    yts0 = (qr2[0] + g) * s[0]
-    yts1 = qr2[1] * s[1] + rr * p * s[2] - qrr * p * s[3]
-    yts2 = -rr * q * s[1] + qr2[2] * s[2] + pr * q * s[3]
-    yts3 = qrr * r * s[1] - pr * r * s[2] + qr2[3] * s[3]
-    da[0] = -P[P_GAMMA1 + 0] * yts0
-    da[1] = -P[P_GAMMA1 + 1] * yts1
-    da[2] = -P[P_GAMMA1 + 2] * yts2
-    da[3] = -P[P_GAMMA1 + 3] * yts3
-    mode = P[P_AW_MODE]
-    if mode == 2.0 or mode == 3.0:
-        # parameter projection: no motion outwards at the walls of the box
-        for i in range(4):
-            ah = y[Y_AHAT + i]
-            if (ah <= P[P_PROJ_LO + i] and da[i] < 0.0) or (ah >= P[P_PROJ_HI + i] and da[i] > 0.0):
-                da[i] = 0.0
-
-
 @njit(**_JIT)
 def control_law(P, y, g, jr_omega, s, qr1, qr2, v):
     """v = Y a_hat + C_gyro q_r_dot - D_hat - K_D s (eq. 21, virtual altitude input v1)."""
@@ -280,11 +213,42 @@ def model_params(P, y, a_true, mode, out):
 # Closed-loop derivative (plant eq. 6 + adaptation + observer)
 # ------------------------------------------------------------------------------------------------
 @njit(**_JIT)
+def tracking_terms(P, t, y, ws):
+    """Reference and error terms at time t into ws (no temporaries).
+
+    ws[0:4] s = e_dot + Lambda e; ws[4:8] q_r_dot = q_d_dot - Lambda e;
+    ws[8:12] q_r_ddot = q_d_ddot - Lambda e_dot; ws[12:16] q_d; ws[16:20] q_d_dot.
+    """
+    for i in range(4):
+        amp = P[P_REF_AMP + i]
+        if amp == 0.0:
+            qd = P[P_REF_OFF + i]
+            qd1 = 0.0
+            qd2 = 0.0
+        else:
+            w = P[P_REF_OMEGA + i]
+            arg = w * t + P[P_REF_PHASE + i]
+            sn = math.sin(arg)
+            qd = P[P_REF_OFF + i] + amp * sn
+            qd1 = amp * w * math.cos(arg)
+            qd2 = -amp * w * w * sn
+        lam = P[P_LAMBDA + i]
+        e = y[2 + i] - qd
+        e1 = y[8 + i] - qd1
+        ws[i] = e1 + lam * e
+        ws[4 + i] = qd1 - lam * e
+        ws[8 + i] = qd2 - lam * e1
+        ws[12 + i] = qd
+        ws[16 + i] = qd1
+
+
+@njit(**_JIT)
 def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist, frozen, ws):
     """dy/dt of the RK4 state at time t with held inputs.
 
     ``u_app`` the applied [u1..u4], ``jr_omega`` = Jr Omega_r of the applied rotor speeds,
-    ``dist`` the disturbance accelerations [d1..d4] at t (eq. 6, errata 9), ``ws`` scratch.
+    ``dist`` the disturbance accelerations [d1..d4] at t (eq. 6, errata 9), ``ws`` scratch
+    (>= 24 floats).
     """
     g = P[P_G]
     m = a_true[0]
@@ -293,16 +257,17 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist, frozen, ws):
     izz = a_true[3]
     phi = y[3]
     theta = y[4]
+    vz = y[8]
     p = y[9]
     q = y[10]
     r = y[11]
     cphi = math.cos(phi)
     cth = math.cos(theta)
     u1 = u_app[0]
-    # plant, eq. 6 (positions)
+    # plant, eq. 6
     dy[0] = y[6]
     dy[1] = y[7]
-    dy[2] = y[8]
+    dy[2] = vz
     dy[3] = p
     dy[4] = q
     dy[5] = r
@@ -321,51 +286,94 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist, frozen, ws):
     dy[10] = (r * p * (izz - ixx) + jr_omega * p + u_app[2]) / iyy + dist[2]
     dy[11] = (p * q * (ixx - iyy) + u_app[3]) / izz + dist[3]
 
-    # adaptive laws (eqs. 23, 24)
-    qd = ws[0:4]
-    qd1 = ws[4:8]
-    qd2 = ws[8:12]
-    s = ws[12:16]
-    qr1 = ws[16:20]
-    qr2 = ws[20:24]
-    da = ws[24:28]
-    reference(P, t, qd, qd1, qd2)
-    regressor_terms(P, y, qd, qd1, qd2, s, qr1, qr2)
-    adaptation_rate(P, y, g, s, qr1, qr2, frozen, da)
-    for i in range(4):
-        dy[Y_AHAT + i] = da[i]
-        dy[Y_DHAT + i] = 0.0 if frozen else P[P_GAMMA2 + i] * s[i]
+    # adaptive laws (eqs. 23, 24): a_hat_dot = -Gamma1 Y^T s, D_hat_dot = Gamma2 s
+    if frozen:
+        for i in range(8):
+            dy[Y_AHAT + i] = 0.0
+    else:
+        tracking_terms(P, t, y, ws)
+        s0 = ws[0]
+        s1 = ws[1]
+        s2 = ws[2]
+        s3 = ws[3]
+        pr = ws[5]
+        qrr = ws[6]
+        rr = ws[7]
+        # Y^T s with the corrected regressor of eq. 20 (errata 2, 3)
+        yts0 = (ws[8] + g) * s0
+        yts1 = ws[9] * s1 + rr * p * s2 - qrr * p * s3
+        yts2 = -rr * q * s1 + ws[10] * s2 + pr * q * s3
+        yts3 = qrr * r * s1 - pr * r * s2 + ws[11] * s3
+        dy[Y_AHAT] = -P[P_GAMMA1] * yts0
+        dy[Y_AHAT + 1] = -P[P_GAMMA1 + 1] * yts1
+        dy[Y_AHAT + 2] = -P[P_GAMMA1 + 2] * yts2
+        dy[Y_AHAT + 3] = -P[P_GAMMA1 + 3] * yts3
+        mode = P[P_AW_MODE]
+        if mode == 2.0 or mode == 3.0:
+            # parameter projection: no motion outwards at the walls of the box
+            for i in range(4):
+                ah = y[Y_AHAT + i]
+                da = dy[Y_AHAT + i]
+                if (ah <= P[P_PROJ_LO + i] and da < 0.0) or (ah >= P[P_PROJ_HI + i] and da > 0.0):
+                    dy[Y_AHAT + i] = 0.0
+        for i in range(4):
+            dy[Y_DHAT + i] = P[P_GAMMA2 + i] * ws[i]
 
     # disturbance observer (eq. 48, sign corrected: errata 6)
     if P[P_OBS_ON] != 0.0:
-        am = ws[28:32]
-        model_params(P, y, a_true, P[P_OBS_MODEL], am)
-        vel = ws[32:36]
-        vel[0] = y[8]
-        vel[1] = p
-        vel[2] = q
-        vel[3] = r
+        mode = P[P_OBS_MODEL]
+        if mode == 1.0:
+            am0 = y[Y_AHAT]
+            am1 = y[Y_AHAT + 1]
+            am2 = y[Y_AHAT + 2]
+            am3 = y[Y_AHAT + 3]
+        elif mode == 2.0:
+            am0 = m
+            am1 = ixx
+            am2 = iyy
+            am3 = izz
+        else:
+            am0 = P[P_NOMINAL]
+            am1 = P[P_NOMINAL + 1]
+            am2 = P[P_NOMINAL + 2]
+            am3 = P[P_NOMINAL + 3]
         # model acceleration f + g1 u on the velocity rows (eq. 42, row 2 corrected: errata 5)
-        acc = ws[36:40]
-        acc[0] = -g + cphi * cth * u1 / am[0]
-        acc[1] = (q * r * (am[2] - am[3]) - jr_omega * q + u_app[1]) / am[1]
-        acc[2] = (r * p * (am[3] - am[1]) + jr_omega * p + u_app[2]) / am[2]
-        acc[3] = (p * q * (am[1] - am[2]) + u_app[3]) / am[3]
-        # w = acc + C zeta = acc + C Lv vel
-        w = ws[40:44]
-        for i in range(4):
-            tot = acc[i]
-            for j in range(4):
-                tot += P[P_CLV + 4 * i + j] * vel[j]
-            w[i] = tot
-        # kappa_dot = (A - Lv C) kappa + A Lv vel - Lv w
-        for i in range(8):
-            tot = 0.0
-            for j in range(8):
-                tot += P[P_AMLC + 8 * i + j] * y[Y_KAPPA + j]
-            for j in range(4):
-                tot += P[P_ALV + 4 * i + j] * vel[j] - P[P_LV + 4 * i + j] * w[j]
-            dy[Y_KAPPA + i] = tot
+        ws[0] = -g + cphi * cth * u1 / am0
+        ws[1] = (q * r * (am2 - am3) - jr_omega * q + u_app[1]) / am1
+        ws[2] = (r * p * (am3 - am1) + jr_omega * p + u_app[2]) / am2
+        ws[3] = (p * q * (am1 - am2) + u_app[3]) / am3
+        ws[4] = vz
+        ws[5] = p
+        ws[6] = q
+        ws[7] = r
+        if P[P_OBS_BLOCK] != 0.0:
+            # block-diagonal exosystem: one 2x2 block per channel
+            for i in range(4):
+                j = 2 * i
+                vi = ws[4 + i]
+                w = ws[i] + P[P_CLV + 5 * i] * vi
+                ka = y[Y_KAPPA + j]
+                kb = y[Y_KAPPA + j + 1]
+                dy[Y_KAPPA + j] = (P[P_AMLC + 9 * j] * ka + P[P_AMLC + 9 * j + 1] * kb
+                                   + P[P_ALV + 4 * j + i] * vi - P[P_LV + 4 * j + i] * w)
+                dy[Y_KAPPA + j + 1] = (P[P_AMLC + 9 * j + 8] * ka + P[P_AMLC + 9 * j + 9] * kb
+                                       + P[P_ALV + 4 * j + 4 + i] * vi
+                                       - P[P_LV + 4 * j + 4 + i] * w)
+        else:
+            # w = acc + C zeta = acc + C Lv vel
+            for i in range(4):
+                tot = ws[i]
+                for j in range(4):
+                    tot += P[P_CLV + 4 * i + j] * ws[4 + j]
+                ws[8 + i] = tot
+            # kappa_dot = (A - Lv C) kappa + A Lv vel - Lv w
+            for i in range(8):
+                tot = 0.0
+                for j in range(8):
+                    tot += P[P_AMLC + 8 * i + j] * y[Y_KAPPA + j]
+                for j in range(4):
+                    tot += P[P_ALV + 4 * i + j] * ws[4 + j] - P[P_LV + 4 * i + j] * ws[8 + j]
+                dy[Y_KAPPA + i] = tot
     else:
         for i in range(8):
             dy[Y_KAPPA + i] = 0.0
@@ -396,11 +404,17 @@ def observer_estimate(P, y, dhat):
 @njit(**_JIT)
 def disturbance(P, chi, cmat_offset, window, out):
     """out = window * M chi for the 4x8 matrix M stored at ``cmat_offset``."""
+    block = P[P_OBS_BLOCK] != 0.0
     for i in range(4):
         tot = 0.0
         if window:
-            for j in range(8):
-                tot += P[cmat_offset + 8 * i + j] * chi[j]
+            if block:
+                j = 2 * i
+                o = cmat_offset + 8 * i + j
+                tot = P[o] * chi[j] + P[o + 1] * chi[j + 1]
+            else:
+                for j in range(8):
+                    tot += P[cmat_offset + 8 * i + j] * chi[j]
         out[i] = tot
 
 
@@ -449,7 +463,6 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
     d1 = np.zeros(4)
     qd = np.zeros(4)
     qd1 = np.zeros(4)
-    qd2 = np.zeros(4)
     s = np.zeros(4)
     qr1 = np.zeros(4)
     qr2 = np.zeros(4)
@@ -535,8 +548,13 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
         window = dist_on and t >= P[P_DIST_TON] and t < P[P_DIST_TOFF]
         if k % ratio == 0:
             # ---- control sample: measure, command, hold (zero-order hold) ----
-            reference(P, t, qd, qd1, qd2)
-            regressor_terms(P, y, qd, qd1, qd2, s, qr1, qr2)
+            tracking_terms(P, t, y, ws)
+            for i in range(4):
+                s[i] = ws[i]
+                qr1[i] = ws[4 + i]
+                qr2[i] = ws[8 + i]
+                qd[i] = ws[12 + i]
+                qd1[i] = ws[16 + i]
             control_law(P, y, g, jr_omega, s, qr1, qr2, v)
             if obs_on:
                 observer_estimate(P, y, dhat)
@@ -661,11 +679,17 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
                 y[Y_AHAT + i] = min(max(y[Y_AHAT + i], P[P_PROJ_LO + i]), P[P_PROJ_HI + i])
         if dist_on:
             # exosystem, exact: chi(t + dt) = expm(A dt) chi(t)
-            for i in range(8):
-                tot = 0.0
-                for j in range(8):
-                    tot += P[P_PHI + 8 * i + j] * chi[j]
-                chi_new[i] = tot
+            if P[P_OBS_BLOCK] != 0.0:
+                for i in range(0, 8, 2):
+                    chi_new[i] = P[P_PHI + 9 * i] * chi[i] + P[P_PHI + 9 * i + 1] * chi[i + 1]
+                    chi_new[i + 1] = (P[P_PHI + 9 * i + 8] * chi[i]
+                                      + P[P_PHI + 9 * i + 9] * chi[i + 1])
+            else:
+                for i in range(8):
+                    tot = 0.0
+                    for j in range(8):
+                        tot += P[P_PHI + 8 * i + j] * chi[j]
+                    chi_new[i] = tot
             for i in range(8):
                 chi[i] = chi_new[i]
         k += 1

@@ -80,6 +80,7 @@ P_C = _p.take(32)  # C, row-major 4x8
 P_CPHIH = _p.take(32)  # C expm(A dt/2)
 P_CPHI = _p.take(32)  # C expm(A dt)
 P_A = _p.take(64)  # A, row-major (observer)
+P_OBS_BLOCK = _p.take()  # 1: A, C, Lv block-diagonal (2x2 per channel): sparse fast path
 # observer: zeta(x) = Lv v with v = [z_dot, phi_dot, theta_dot, psi_dot]; L = dzeta/dx
 P_OBS_ON = _p.take()
 P_OBS_COMP = _p.take()  # 1: composite control u_c = u + gamma d_hat (eq. 54)

@@ -1,0 +1,332 @@
+"""Command-line interface: ``adaptquad scenarios | simulate | tune | reproduce | bench``.
+
+:func:`main` takes the argument list and returns the exit status (0 success, 2 bad input or an
+existing result folder, 1 other errors, 130 interrupted); it never raises for user errors.
+Errors are one line on stderr, ``adaptquad: error: <message>``. A diverging flight is a result
+(printed with its status), not an error. ``--quiet`` silences stdout and the progress bars;
+bars are also off when stderr is not a terminal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from . import __version__
+from .errors import AdaptquadError, ConfigError
+
+PROG = "adaptquad"
+
+
+class _UsageError(Exception):
+    """An argparse usage error, reported as one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # noqa: D102 - argparse hook
+        raise _UsageError(message)
+
+
+class _Console:
+    """stdout/stderr writer honouring ``--quiet``."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+
+    def out(self, text: str = "") -> None:
+        if not self.quiet:
+            print(text, file=sys.stdout, flush=True)
+
+    def warn(self, text: str) -> None:
+        if not self.quiet:
+            print(f"{PROG}: warning: {text}", file=sys.stderr, flush=True)
+
+    @property
+    def bars(self) -> bool:
+        """Progress bars wanted: not quiet and stderr is a terminal."""
+        try:
+            tty = sys.stderr.isatty()
+        except (AttributeError, ValueError):
+            tty = False
+        return not self.quiet and tty
+
+
+# ------------------------------------------------------------------------------ helpers
+def parse_sets(items: list[str] | None) -> dict[str, Any]:
+    """``["gains.lambda=0.8", ...]`` -> ``{"gains.lambda": 0.8}`` (values parsed as TOML)."""
+    from .scenario import parse_value
+
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError("--set", item, "must be KEY=VALUE, e.g. --set gains.lambda=0.8")
+        out[key] = parse_value(text.strip())
+    return out
+
+
+def _load(source: str, sets: dict[str, Any]):
+    from .scenario import apply_overrides, load_scenario
+
+    return apply_overrides(load_scenario(source), sets)
+
+
+def _progress_bar(con: _Console, desc: str) -> tuple[Callable[[int, int], None] | None,
+                                                     Callable[[], None]]:
+    """A ``progress(n_done, n_total)`` callable driving a tqdm bar, and its closer."""
+    if not con.bars:
+        return None, lambda: None
+    from tqdm import tqdm
+
+    state: dict[str, Any] = {}
+
+    def progress(done: int, total: int) -> None:
+        bar = state.get("bar")
+        if bar is None:
+            bar = state["bar"] = tqdm(total=total, desc=desc, unit="sub", file=sys.stderr,
+                                      dynamic_ncols=True)
+        bar.update(done - bar.n)
+
+    def close() -> None:
+        if "bar" in state:
+            state["bar"].close()
+
+    return progress, close
+
+
+def _flight_line(label: str, result, folder: Path) -> str:
+    import math
+
+    from .performance import flight_metrics
+
+    m = flight_metrics(result)
+
+    def mx(name: str, scale: float = 1.0) -> str:
+        v = m["outputs"][name]["max_abs_error"]
+        return "n/a" if v is None or not math.isfinite(v) else f"{v * scale:.3g}"
+
+    deg = 180.0 / math.pi
+    return (f"{label}: {m['status']} ({m['status_message']}), J = {result.cost:.6g}, "
+            f"max |e| z {mx('z')} m, phi {mx('phi', deg)} deg, theta {mx('theta', deg)} deg, "
+            f"psi {mx('psi', deg)} deg -> {folder}")
+
+
+# ------------------------------------------------------------------------------ commands
+def _cmd_scenarios(args, con: _Console) -> int:
+    from .scenario import list_scenarios
+
+    rows = list_scenarios()
+    width = max((len(n) for n, _ in rows), default=0)
+    for name, desc in rows:
+        con.out(f"{name:<{width}}  {desc}")
+    return 0
+
+
+def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
+    from .results import check_out_dir, now_iso, write_flight
+    from .scenario import apply_overrides
+    from .simulate import simulate
+
+    sc = _load(args.scenario, parse_sets(args.set))
+    flights = [(None, sc)]
+    if sc.variants:
+        chosen = args.variant or [v.name for v in sc.variants]
+        known = {v.name: v for v in sc.variants}
+        for name in chosen:
+            if name not in known:
+                raise ConfigError("--variant", name,
+                                  f"not a variant of {sc.name}; it has: {', '.join(known)}")
+        flights = []
+        for name in chosen:
+            vsc = apply_overrides(sc, dict(known[name].set))
+            flights.append((name, dataclasses.replace(vsc, variants=())))
+    elif args.variant:
+        raise ConfigError("--variant", args.variant[0], f"{sc.name} has no variants")
+    out = Path(args.out) if args.out else Path("adaptquad-out") / sc.name
+    check_out_dir(out, args.force)
+    command = [PROG, *argv]
+    for name, fsc in flights:
+        folder = out if name is None else out / name
+        started = now_iso()
+        result = simulate(fsc)
+        write_flight(result, folder, command=command, force=args.force, started=started,
+                     warn=con.warn)
+        con.out(_flight_line(sc.name if name is None else f"{sc.name}/{name}", result, folder))
+    return 0
+
+
+_TUNING_FLAGS = ("subregions", "particles", "iterations", "seed")
+
+
+def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
+    from .results import now_iso, provenance, write_json
+
+    sets = parse_sets(args.set)
+    for flag in _TUNING_FLAGS:
+        v = getattr(args, flag)
+        if v is not None:
+            sets[f"tuning.{flag}"] = v
+    sc = _load(args.scenario, sets)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", args.workers, "must be an integer >= 1")
+    out = Path(args.out) if args.out else Path("adaptquad-out") / f"{sc.name}-tune"
+    from .objective import tune_scenario
+
+    started = now_iso()
+    progress, close = _progress_bar(con, f"tune {sc.name}")
+    try:
+        result = tune_scenario(sc, out, workers=args.workers, dask=args.dask,
+                               progress=progress, force=args.force)
+    finally:
+        close()
+    data = result.to_json_dict()
+    write_json(out / "result.json", data)
+    write_json(out / "provenance.json",
+               provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
+                          started=started))
+    gains = data.get("best_gains") if isinstance(data, dict) else None
+    cost = data.get("best_cost") if isinstance(data, dict) else None
+    gains_text = ", ".join(f"{k} = {v:.6g}" for k, v in gains.items()) if gains else "?"
+    cost_text = f"{cost:.6g}" if isinstance(cost, int | float) else str(cost)
+    con.out(f"{sc.name}: best J = {cost_text} at {gains_text} -> {out / 'result.json'}")
+    return 0
+
+
+def _cmd_reproduce(args, con: _Console, argv: list[str]) -> int:
+    out = Path(args.out) if args.out else Path("reproduction")
+    from .report import reproduce
+
+    path = reproduce(out, quick=args.quick, progress=con.bars, force=args.force)
+    con.out(f"reproduction written to {path}")
+    return 0
+
+
+def _cmd_bench(args, con: _Console, argv: list[str]) -> int:
+    if args.flights is not None and args.flights < 1:
+        raise ConfigError("--flights", args.flights, "must be an integer >= 1")
+    from .bench import run_bench
+
+    kwargs: dict[str, Any] = {"as_json": args.json}
+    if args.flights is not None:
+        kwargs["n_flights"] = args.flights
+    data = run_bench(**kwargs)
+    if args.json:
+        con.out(json.dumps(data, indent=2, default=str))
+    else:
+        for k, v in data.items():
+            con.out(f"{k}: {v}")
+    return 0
+
+
+# ------------------------------------------------------------------------------ parser
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (usage errors raise instead of exiting)."""
+    p = _Parser(prog=PROG, description="Robust adaptive control of quadrotors: simulate the "
+                "paper's flights, tune the gains with PSO, reproduce the paper.")
+    p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="print nothing on stdout and show no progress bar")
+    # the same flag after the subcommand; SUPPRESS keeps the global value when it is absent
+    quiet = _Parser(add_help=False)
+    quiet.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                       help="print nothing on stdout and show no progress bar")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    sub.add_parser("scenarios", parents=[quiet], help="list the built-in scenarios",
+                   description="One line per built-in scenario: name and description.")
+
+    def scenario_args(sp):
+        sp.add_argument("scenario", metavar="SCENARIO|FILE.toml",
+                        help="a built-in scenario name (see 'adaptquad scenarios') or a TOML file")
+        sp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override a field, e.g. --set gains.lambda=0.8 "
+                             "(value in TOML syntax; repeatable)")
+        sp.add_argument("--out", metavar="DIR", help="output folder")
+        sp.add_argument("--force", action="store_true",
+                        help="overwrite results already in the output folder")
+
+    sp = sub.add_parser("simulate", parents=[quiet], help="run a scenario's flight(s)",
+                        description="Run the flight of a scenario, or each of its variants "
+                        "(each into its own sub-folder), and write the result folder(s). "
+                        "Default output: adaptquad-out/<scenario-name>.")
+    scenario_args(sp)
+    sp.add_argument("--variant", action="append", metavar="NAME",
+                    help="run only this variant (repeatable; default: all)")
+
+    sp = sub.add_parser("tune", parents=[quiet], help="tune the gains with subregion PSO",
+                        description="PSO search of the gains over the scenario's [tuning] box "
+                        "(the flags override its fields). Writes DIR/result.json; rerunning on "
+                        "a folder with an unfinished run resumes it. "
+                        "Default output: adaptquad-out/<scenario-name>-tune.")
+    scenario_args(sp)
+    sp.add_argument("--subregions", type=int, metavar="K", help="divisions per axis")
+    sp.add_argument("--particles", type=int, metavar="N", help="particles per subregion")
+    sp.add_argument("--iterations", type=int, metavar="N", help="PSO iterations")
+    sp.add_argument("--seed", type=int, metavar="S", help="random seed")
+    ex = sp.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=int, metavar="N", help="local worker processes")
+    ex.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address")
+
+    sp = sub.add_parser("reproduce", parents=[quiet], help="reproduce the paper's results",
+                        description="Run the paper's simulations and tuning and write figures, "
+                        "tables and a report into one folder (default: reproduction).")
+    sp.add_argument("--out", metavar="DIR", help="output folder")
+    sp.add_argument("--quick", action="store_true", help="a reduced, fast run")
+    sp.add_argument("--force", action="store_true", help="overwrite an existing reproduction")
+
+    sp = sub.add_parser("bench", parents=[quiet], help="benchmark the batch kernel",
+                        description="Time the compiled batch simulation.")
+    sp.add_argument("--flights", type=int, metavar="N", help="number of flights")
+    sp.add_argument("--json", action="store_true", help="print the result as JSON")
+    return p
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI on ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as exc:
+        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help, --version
+        return exc.code if isinstance(exc.code, int) else 0
+    con = _Console(args.quiet)
+    commands = {"scenarios": lambda: _cmd_scenarios(args, con),
+                "simulate": lambda: _cmd_simulate(args, con, argv),
+                "tune": lambda: _cmd_tune(args, con, argv),
+                "reproduce": lambda: _cmd_reproduce(args, con, argv),
+                "bench": lambda: _cmd_bench(args, con, argv)}
+    try:
+        return commands[args.command]()
+    except AdaptquadError as exc:  # ConfigError, ResultExistsError, ...
+        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:
+        if not (exc.name or "").startswith("adaptquad"):
+            raise
+        print(f"{PROG}: error: the '{args.command}' command needs {exc.name}, which is not "
+              "available in this installation", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; results written so far are kept", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,111 @@
+"""The tuning objective: gains -> closed-loop flights in the compiled batch kernel -> J (eq. 31).
+
+:class:`ScenarioObjective` maps a swarm of search vectors (e.g. Lambda, Gamma1, K_D as scalars,
+the paper's choice) to the performance index of each flight, evaluating the whole swarm in one
+kernel call. It is picklable, so process pools and Dask workers can run it.
+
+Early termination (issue 6): SIVCL and SLRS only grow during a flight and the settling time of
+each output is at least the last time its error left the band so far, so
+``SIVCL(t) + SLRS(t) + sum_i b_i last_exceed_i(t)`` is a lower bound of the final J. When it
+reaches the particle's personal best, the PSO cannot accept the flight (a personal best changes
+only on a strictly lower cost), so the kernel stops it and reports the bound. The PSO's
+decisions are unchanged; ``tests/test_objective.py`` checks it on a seeded run.
+
+Diverged flights get a finite penalty: J = (terms so far, with every output unsettled)
++ divergence_penalty * (2 - t_div / T), so earlier divergence costs more.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .kernels import layout as K
+from .scenario import Scenario
+from .simulate import build_params, set_gains
+
+
+class ScenarioObjective:
+    """J(gains) for a scenario; callable as ``objective(X, pbest) -> costs`` (vectorised)."""
+
+    def __init__(self, scenario: Scenario, names=None, dt: float | None = None,
+                 early_stop: bool | None = None):
+        tun = scenario.tuning
+        self.scenario = scenario
+        self.names = tuple(names if names is not None else tun.parameters)
+        self.dt = float(tun.dt_s if dt is None else dt)
+        self.early_stop = tun.early_stop if early_stop is None else bool(early_stop)
+        # the control period follows the tuning step (ratio 1), as in the step-size study
+        self.ratio = 1
+        self.n_steps = int(round(scenario.simulation.duration_s / self.dt))
+        base = build_params(scenario, dt=self.dt)
+        base[K.P_XY_ON] = 0.0  # x, y feed back into nothing and enter no cost term
+        self.base = base
+        self.n_evaluations = 0
+
+    def rows(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:
+        """Kernel parameter rows for the search vectors X (n, dim)."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        P = np.tile(self.base, (X.shape[0], 1))
+        set_gains(P, self.names, X)
+        if self.early_stop and pbest is not None:
+            P[:, K.P_STOP_AT] = np.asarray(pbest, dtype=float)
+        return P
+
+    def evaluate(self, X: np.ndarray, pbest: np.ndarray | None = None):
+        """Run the flights; return the kernel's per-flight Summary."""
+        from .kernels.flight import empty_outputs, fly_batch
+
+        P = self.rows(X, pbest)
+        S, R = empty_outputs(P.shape[0], 0)
+        fly_batch(P, self.dt, self.ratio, self.n_steps, 1, S, R)
+        self.n_evaluations += P.shape[0]
+        from .simulate import Summary
+
+        return Summary(S, self.scenario.simulation.duration_s)
+
+    def __call__(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:
+        return self.evaluate(X, pbest).cost.copy()
+
+
+def tuning_spec(sc: Scenario):
+    """The TuningSpec of a scenario's [tuning] section."""
+    import hashlib
+
+    from .scenario import scenario_to_dict, to_toml
+    from .tuning import TuningSpec
+
+    t = sc.tuning
+    d = scenario_to_dict(sc)
+    d["tuning"] = {k: v for k, v in d["tuning"].items() if k != "chunk_size"}
+    digest = hashlib.sha256(to_toml(d).encode()).hexdigest()[:16]
+    return TuningSpec(
+        names=list(t.parameters),
+        lower=list(t.lower),
+        upper=list(t.upper),
+        k=t.subregions,
+        n_particles=t.particles,
+        max_iter=t.iterations,
+        w0=t.w0,
+        alpha=t.alpha,
+        xi1=t.xi1,
+        xi2=t.xi2,
+        seed=t.seed,
+        chunk_size=t.chunk_size,
+        metadata={"scenario": sc.name, "scenario_sha256": digest, "dt_s": t.dt_s,
+                  "early_stop": t.early_stop},
+    )
+
+
+def tune_scenario(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None = None,
+                  dask: str | None = None, progress=None, force: bool = False):
+    """Tune a scenario's gains by the subregion PSO; resumable when ``out_dir`` is given."""
+    from .parallel import make_executor
+    from .tuning import run_tuning
+
+    spec = tuning_spec(sc)
+    objective = ScenarioObjective(sc)
+    with make_executor(workers=workers, dask=dask) as ex:
+        return run_tuning(spec, objective, out_dir=out_dir, executor=ex, progress=progress,
+                          force=force)

@@ -1,0 +1,240 @@
+"""Figures like the paper's (Figs. 2-9) from recorded flights and PSO histories.
+
+Every function returns a :class:`matplotlib.figure.Figure` built directly (no pyplot, no global
+state, no ``show``), so it works headless and in threads. Pass ``fig`` to draw into an existing
+figure (it is cleared), or ``ax`` where a function draws a single panel. Angles are shown in
+degrees; the results themselves are in radians.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+__all__ = ["plot_tracking", "plot_estimates", "plot_disturbance", "plot_hover_comparison",
+           "plot_xy", "plot_rotors", "plot_lyapunov", "plot_pso_history", "plot_particles",
+           "save_figure"]
+
+_OUT_LABELS = ("z [m]", r"$\phi$ [deg]", r"$\theta$ [deg]", r"$\psi$ [deg]")
+_OUT_SCALE = np.array([1.0, 180 / np.pi, 180 / np.pi, 180 / np.pi])
+_PARAM_LABELS = ("m [kg]", r"$I_{xx}$ [kg m$^2$]", r"$I_{yy}$ [kg m$^2$]", r"$I_{zz}$ [kg m$^2$]")
+_DIST_LABELS = (r"$d_1$ [m/s$^2$]", r"$d_2$ [rad/s$^2$]", r"$d_3$ [rad/s$^2$]",
+                r"$d_4$ [rad/s$^2$]")
+
+
+def _grid(fig: Figure | None, nrows: int, ncols: int, figsize=(10.0, 7.0)):
+    if fig is None:
+        fig = Figure(figsize=figsize, layout="constrained")
+    else:
+        fig.clear()
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=False)
+    return fig, axes.ravel()
+
+
+def _single(ax, fig: Figure | None, figsize=(6.0, 5.0)):
+    if ax is not None:
+        return ax.figure, ax
+    if fig is None:
+        fig = Figure(figsize=figsize, layout="constrained")
+    else:
+        fig.clear()
+    return fig, fig.add_subplot(1, 1, 1)
+
+
+def _title(fig: Figure, result, what: str) -> None:
+    sc = result.scenario
+    extra = "" if result.status == "ok" else f" [{result.status_message}]"
+    fig.suptitle(f"{what} - {sc.name}{extra}")
+
+
+def plot_tracking(result, fig: Figure | None = None) -> Figure:
+    """Fig. 2/8: z, phi, theta, psi with their references (angles in degrees)."""
+    fig, axes = _grid(fig, 2, 2)
+    q = result.outputs * _OUT_SCALE
+    qd = result.reference * _OUT_SCALE
+    for i, ax in enumerate(axes):
+        ax.plot(result.t, qd[:, i], "k--", lw=1.2, label="reference")
+        ax.plot(result.t, q[:, i], "C0", lw=1.2, label="actual")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(_OUT_LABELS[i])
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best")
+    _title(fig, result, "Tracking")
+    return fig
+
+
+def plot_estimates(result, *more_results, labels=None, fig: Figure | None = None) -> Figure:
+    """Fig. 3: estimates a_hat = [m, Ixx, Iyy, Izz] against the true values over time.
+
+    Several results are overlaid (e.g. scalar against diagonal Gamma1); ``labels`` names them.
+    The true parameters are those of the first result.
+    """
+    results = (result, *more_results)
+    if labels is None:
+        labels = [f"estimate ({r.scenario.name})" for r in results] if len(results) > 1 \
+            else ["estimate"]
+    if len(labels) != len(results):
+        raise ValueError(f"{len(results)} results but {len(labels)} labels")
+    fig, axes = _grid(fig, 2, 2)
+    for i, ax in enumerate(axes):
+        ax.plot(result.t, result.true_params[:, i], "k--", lw=1.5, label="true")
+        for j, (r, lab) in enumerate(zip(results, labels, strict=True)):
+            ax.plot(r.t, r.estimates[:, i], color=f"C{j}", lw=1.2, label=lab)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(_PARAM_LABELS[i])
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize="small")
+    _title(fig, result, "Parameter estimates")
+    return fig
+
+
+def plot_disturbance(result, fig: Figure | None = None) -> Figure:
+    """Fig. 4: each disturbance d_i (accelerations, errata 9) with the observer's estimate."""
+    fig, axes = _grid(fig, 2, 2)
+    for i, ax in enumerate(axes):
+        ax.plot(result.t, result.disturbance[:, i], "k", lw=1.2, label="d")
+        ax.plot(result.t, result.disturbance_estimate[:, i], "C1--", lw=1.2,
+                label=r"$\hat d$")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(_DIST_LABELS[i])
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best")
+    _title(fig, result, "Disturbance and observer estimate")
+    return fig
+
+
+def plot_hover_comparison(result_on, result_off, fig: Figure | None = None,
+                          labels=("observer on", "observer off")) -> Figure:
+    """Fig. 5: the outputs with and without the disturbance observer."""
+    fig, axes = _grid(fig, 2, 2)
+    for i, ax in enumerate(axes):
+        ax.plot(result_on.t, result_on.reference[:, i] * _OUT_SCALE[i], "k:", lw=1.0,
+                label="reference")
+        ax.plot(result_off.t, result_off.outputs[:, i] * _OUT_SCALE[i], "C3", lw=1.2,
+                label=labels[1])
+        ax.plot(result_on.t, result_on.outputs[:, i] * _OUT_SCALE[i], "C0", lw=1.2,
+                label=labels[0])
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(_OUT_LABELS[i])
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best")
+    _title(fig, result_on, "Hover with and without observer")
+    return fig
+
+
+def plot_xy(result_on, result_off=None, ax=None, fig: Figure | None = None,
+            labels=("observer on", "observer off")) -> Figure:
+    """Fig. 6: horizontal drift, y against x (the x-y dynamics are not controlled)."""
+    fig, ax = _single(ax, fig)
+    ax.plot(result_on.states[:, 0], result_on.states[:, 1], "C0", lw=1.2, label=labels[0])
+    ax.plot(result_on.states[-1, 0], result_on.states[-1, 1], "C0o")
+    if result_off is not None:
+        ax.plot(result_off.states[:, 0], result_off.states[:, 1], "C3", lw=1.2,
+                label=labels[1])
+        ax.plot(result_off.states[-1, 0], result_off.states[-1, 1], "C3o")
+    ax.plot(result_on.states[0, 0], result_on.states[0, 1], "ks", label="start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best")
+    ax.set_title(f"x-y drift - {result_on.scenario.name}")
+    return fig
+
+
+def plot_rotors(result, fig: Figure | None = None) -> Figure:
+    """Fig. 9: commanded and applied rotor speeds with the limits [w_min, w_max] as lines."""
+    fig, axes = _grid(fig, 2, 2)
+    v = result.scenario.vehicle
+    for i, ax in enumerate(axes):
+        ax.plot(result.t, result.w_cmd[:, i], "C0", lw=1.2, label="commanded")
+        ax.plot(result.t, result.w_app[:, i], "C1--", lw=1.2, label="applied")
+        ax.axhline(v.w_max, color="r", lw=1.0, ls=":", label=r"$\omega_{max}$")
+        ax.axhline(v.w_min, color="m", lw=1.0, ls=":", label=r"$\omega_{min}$")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(rf"$\omega_{i + 1}$ [rad/s]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize="small")
+    lim = "applied" if result.scenario.rotors.limits else "not applied"
+    _title(fig, result, f"Rotor speeds (limits {lim})")
+    return fig
+
+
+def plot_lyapunov(result, ax=None, fig: Figure | None = None) -> Figure:
+    """V of eq. 13 (with D = 0) over time, logarithmic scale."""
+    fig, ax = _single(ax, fig)
+    V = np.asarray(result.lyapunov, dtype=float)
+    pos = V > 0
+    ax.semilogy(result.t[pos], V[pos], "C0", lw=1.2)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(r"V [J]  (eq. 13: $\frac{1}{2}s^T H s + \frac{1}{2}\tilde a^T "
+                  r"\Gamma_1^{-1}\tilde a$)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(f"Lyapunov function - {result.scenario.name}")
+    return fig
+
+
+def plot_pso_history(*histories, labels=None, particles: int | None = None, ax=None,
+                     fig: Figure | None = None) -> Figure:
+    """Fig. 7 (left): best cost against function evaluations, one line per history.
+
+    Each history is an array (iters+1,) of the best cost after the initial swarm and after each
+    iteration. With ``particles`` (swarm size) the x axis is the number of function evaluations
+    (particles * (k + 1)); otherwise the iteration k.
+    """
+    fig, ax = _single(ax, fig, figsize=(7.0, 4.5))
+    if labels is None:
+        labels = [f"run {i + 1}" for i in range(len(histories))]
+    if len(labels) != len(histories):
+        raise ValueError(f"{len(histories)} histories but {len(labels)} labels")
+    use_log = True
+    for h, lab in zip(histories, labels, strict=True):
+        h = np.asarray(h, dtype=float).ravel()
+        k = np.arange(h.size)
+        x = particles * (k + 1) if particles else k
+        ax.plot(x, h, drawstyle="steps-post", lw=1.4, label=lab)
+        finite = h[np.isfinite(h)]
+        if finite.size == 0 or np.any(finite <= 0):
+            use_log = False
+    if use_log:
+        ax.set_yscale("log")
+    ax.set_xlabel("function evaluations" if particles else "iteration")
+    ax.set_ylabel("best cost J")
+    ax.grid(True, which="both", alpha=0.3)
+    if len(histories) > 1 or labels != ["run 1"]:
+        ax.legend(loc="best")
+    ax.set_title("PSO convergence")
+    return fig
+
+
+def plot_particles(history_positions, names, fig: Figure | None = None) -> Figure:
+    """Fig. 7 (right): every particle's position over the iterations, one panel per gain.
+
+    ``history_positions`` (iters+1, n_particles, dim); ``names`` the dim gain names.
+    """
+    pos = np.asarray(history_positions, dtype=float)
+    if pos.ndim != 3:
+        raise ValueError("history_positions must have shape (iters+1, n_particles, dim)")
+    names = list(names)
+    if len(names) != pos.shape[2]:
+        raise ValueError(f"{pos.shape[2]} dimensions but {len(names)} names")
+    dim = pos.shape[2]
+    fig, axes = _grid(fig, dim, 1, figsize=(8.0, 2.4 * dim + 0.8))
+    k = np.arange(pos.shape[0])
+    for j, ax in enumerate(axes):
+        for p in range(pos.shape[1]):
+            ax.plot(k, pos[:, p, j], lw=0.9, alpha=0.8)
+        ax.set_ylabel(f"{names[j]} [-]")
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("iteration")
+    fig.suptitle(f"Particle positions ({pos.shape[1]} particles)")
+    return fig
+
+
+def save_figure(fig: Figure, path) -> Path:
+    """Write a figure as PNG (dpi 120), creating parent directories; returns the path."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=120, format="png")
+    return p

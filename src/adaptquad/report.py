@@ -1,0 +1,324 @@
+"""The paper reproduction: Sims 1-3, the Table 2 tuning for its four weight settings, every figure
+and a report (REPORT.md) with the paper's numbers beside ours, in one folder.
+
+``reproduce(out_dir)`` runs the paper's budget (125 subregions x 8 particles x 101 swarm
+evaluations per weight setting); ``quick=True`` a reduced one for a first look. Every step writes
+its results as it finishes; running again on the same folder resumes the tuning runs.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ResultExistsError
+from .scenario import OUTPUTS, load_scenario
+
+# Table 2 of the paper, as printed (the 4th line of row 1 is missing in the paper; row 2's
+# 4th line is printed in row 3's first line; see docs/paper-deviations.md).
+PAPER_TABLE2 = [
+    {"weights": (1, 1, 1), "lambda": 0.8193, "gamma1": 0.3193, "k_d": 0.5686,
+     "best_cost": 1.1394e3, "lrc": [7.6490e5, 7.6461e5, 7.6483e5, None],
+     "su": [0.0, 0.0, 0.0, None], "st": [6.0, 3.5, 3.5, None]},
+    {"weights": (2, 1, 1), "lambda": 0.0092, "gamma1": 86.5552, "k_d": 49.9927,
+     "best_cost": 1.1137e7, "lrc": [7.8468e5, 7.8415e5, 7.8457e5, 7.8403e5],
+     "su": [0.0, 0.0, 0.0, 0.0], "st": [10.35, 10.5, 10.5, 9.45]},
+    {"weights": (1, 2, 1), "lambda": 0.7736, "gamma1": 0.5856, "k_d": 0.7287,
+     "best_cost": 3.0857e6, "lrc": [7.6491e5, 7.6461e5, 7.6484e5, 7.6455e5],
+     "su": [8.2282e3, 6.3795e3, 5.6198e3, 6.5092e3], "st": [5.85, 3.70, 3.70, 3.71]},
+    {"weights": (1, 1, 2), "lambda": 49.5278, "gamma1": 58.5297, "k_d": 35.1219,
+     "best_cost": 5.8771e8, "lrc": [3.5155e6, 2.7896e6, 3.0906e6, 3.2080e6],
+     "su": [1.8067e8, 1.0058e8, 1.3848e8, 1.4277e8], "st": [0.16, 0.06, 0.06, 0.06]},
+]
+
+
+@dataclass(frozen=True)
+class Budget:
+    """PSO budget of one tuning run."""
+
+    subregions: int = 5
+    particles: int = 8
+    iterations: int = 100
+
+
+PAPER_BUDGET = Budget()
+QUICK_BUDGET = Budget(subregions=2, particles=8, iterations=15)
+
+
+def _fmt(x, digits=4) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, str):
+        return x
+    x = float(x)
+    if x == 0:
+        return "0"
+    if abs(x) >= 1e4 or abs(x) < 1e-2:
+        return f"{x:.{digits}e}"
+    return f"{x:.{digits}g}"
+
+
+class _Progress:
+    """A tqdm bar over the steps of the reproduction (silent when disabled)."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc="reproduce", unit="step")
+
+    def step(self, label: str, n: int = 1) -> None:
+        if self.bar is not None:
+            self.bar.set_postfix_str(label)
+            self.bar.update(n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _flight(result, folder: Path, command: str | None):
+    from .results import write_flight
+
+    write_flight(result, folder, command=command, force=True)
+    from .performance import flight_metrics
+
+    return flight_metrics(result)
+
+
+def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progress: bool = True,
+              force: bool = False, budget: Budget | None = None,
+              settings: tuple[int, ...] = (0, 1, 2, 3), workers: int | None = None) -> Path:
+    """Run the whole reproduction into ``out_dir``; return the path of REPORT.md.
+
+    An existing folder is resumed (finished tuning subregions are kept) unless it holds a
+    finished report and ``force`` is false, in which case ResultExistsError is raised.
+    """
+    from . import plots
+    from .objective import tune_scenario
+    from .simulate import simulate
+
+    out = Path(out_dir)
+    report_path = out / "REPORT.md"
+    if report_path.exists() and not force:
+        raise ResultExistsError(f"{out} already holds a finished reproduction; pass --force to "
+                                f"run it again")
+    out.mkdir(parents=True, exist_ok=True)
+    figdir = out / "figures"
+    figdir.mkdir(exist_ok=True)
+    budget = budget or (QUICK_BUDGET if quick else PAPER_BUDGET)
+    bar = _Progress(total=6 + 2 * len(settings), enabled=progress)
+    started = time.time()
+    sections: list[str] = []
+    try:
+        # ---------------- Sim 1 ----------------
+        sc1 = load_scenario("sim1")
+        r1 = simulate(sc1)
+        m1 = _flight(r1, out / "sim1" / "paper", "reproduce")
+        sc1d = sc1.replace(**{"gains.gamma1": [0.3193, 1000.0, 1000.0, 1000.0]})
+        r1d = simulate(sc1d)
+        m1d = _flight(r1d, out / "sim1" / "diagonal-gamma1", "reproduce")
+        plots.save_figure(plots.plot_tracking(r1), figdir / "fig2_sim1_tracking.png")
+        plots.save_figure(plots.plot_estimates(r1, r1d, labels=["Gamma1 = 0.3193 I",
+                                                                "Gamma1 = diag(0.3193, 1000, "
+                                                                "1000, 1000)"]),
+                          figdir / "fig3_sim1_estimates.png")
+        bar.step("sim1")
+        # Sim 1 under rotor limits: without and with anti-windup (errata 13)
+        lim_rows = []
+        for aw in ("none", "projection", "both"):
+            sc = sc1.replace(**{"rotors.limits": True, "adaptation.antiwindup": aw})
+            r = simulate(sc)
+            m = _flight(r, out / "sim1" / f"limits-antiwindup-{aw}", "reproduce")
+            lim_rows.append((aw, r, m))
+        bar.step("sim1 limits")
+        sections.append(_sim1_section(r1, m1, r1d, m1d, lim_rows))
+
+        # ---------------- Sim 2 ----------------
+        sc2 = load_scenario("sim2")
+        r_on = simulate(sc2.replace(**{"observer.enabled": True}))
+        r_off = simulate(sc2.replace(**{"observer.enabled": False}))
+        m_on = _flight(r_on, out / "sim2" / "observer-on", "reproduce")
+        m_off = _flight(r_off, out / "sim2" / "observer-off", "reproduce")
+        plots.save_figure(plots.plot_disturbance(r_on), figdir / "fig4_sim2_disturbance.png")
+        plots.save_figure(plots.plot_hover_comparison(r_on, r_off), figdir / "fig5_sim2_hover.png")
+        plots.save_figure(plots.plot_xy(r_on, r_off), figdir / "fig6_sim2_xy.png")
+        bar.step("sim2")
+        sections.append(_sim2_section(r_on, m_on, r_off, m_off))
+
+        # ---------------- Sim 3: paper gains ----------------
+        sc3 = load_scenario("sim3")
+        r3p = simulate(sc3)
+        m3p = _flight(r3p, out / "sim3" / "paper-row1-gains", "reproduce")
+        r3p_nd = simulate(sc3.replace(**{"disturbance.enabled": False}))
+        m3p_nd = _flight(r3p_nd, out / "sim3" / "paper-row1-gains-no-disturbance", "reproduce")
+        bar.step("sim3 paper gains")
+
+        # ---------------- Table 2: tuning ----------------
+        rows = []
+        for idx in settings:
+            paper = PAPER_TABLE2[idx]
+            a, b, c = paper["weights"]
+            sc = sc3.replace(**{"cost.a": float(a), "cost.b": float(b), "cost.c": float(c),
+                                "tuning.subregions": budget.subregions,
+                                "tuning.particles": budget.particles,
+                                "tuning.iterations": budget.iterations})
+            tdir = out / "table2" / f"setting-{idx + 1}"
+            res = tune_scenario(sc, tdir, workers=workers, progress=None, force=False)
+            resd = res.to_json_dict()
+            bar.step(f"tuning {idx + 1}")
+            gains = {k: float(v) for k, v in resd["best_gains"].items()}
+            rb = simulate(sc, gains=gains)
+            mb = _flight(rb, tdir / "best-flight", "reproduce")
+            if idx == settings[0]:
+                plots.save_figure(plots.plot_tracking(rb), figdir / "fig8_sim3_outputs.png")
+                plots.save_figure(plots.plot_rotors(rb), figdir / "fig9_sim3_rotors.png")
+                _fig7(res, figdir, plots)
+            rows.append((idx, paper, resd, mb))
+            bar.step(f"best flight {idx + 1}")
+        sections.append(_sim3_section(m3p, m3p_nd, rows, budget))
+        plots.save_figure(plots.plot_tracking(r3p), figdir / "sim3_paper_gains_outputs.png")
+        plots.save_figure(plots.plot_rotors(r3p), figdir / "sim3_paper_gains_rotors.png")
+        bar.step("figures")
+    finally:
+        bar.close()
+    text = _report_text(sections, budget, time.time() - started)
+    tmp = report_path.with_suffix(".tmp")
+    tmp.write_text(text)
+    tmp.replace(report_path)
+    return report_path
+
+
+def _fig7(res, figdir: Path, plots) -> None:
+    """Figure 7: best cost vs function evaluations; particle positions of the best subregion."""
+    sub = next(s for s in res.subregions if s.index == res.best_subregion)
+    plots.save_figure(plots.plot_pso_history(np.asarray(sub.pso.history_best_cost)),
+                      figdir / "fig7a_pso_best_cost.png")
+    plots.save_figure(plots.plot_particles(np.asarray(sub.pso.history_positions),
+                                           list(res.spec.names)),
+                      figdir / "fig7bcd_pso_particles.png")
+
+
+def _out_table(metrics: dict) -> list[str]:
+    rows = ["| output | settling time [s] | RMS error | max abs error | final error |",
+            "| --- | --- | --- | --- | --- |"]
+    for o in OUTPUTS:
+        d = metrics["outputs"][o]
+        rows.append(f"| {o} | {_fmt(d['settling_time_s'])} | {_fmt(d['rms_error'])} | "
+                    f"{_fmt(d['max_abs_error'])} | {_fmt(d['final_error'])} |")
+    return rows
+
+
+def _sim1_section(r1, m1, r1d, m1d, lim_rows) -> str:
+    lines = ["## Simulation 1: tracking with time-varying parameters (paper Figs. 2-3)", "",
+             "z_d = 10 sin(0.5 t) m, angles 10 sin(0.5 t) deg; m and I rise by 10 % every 10 s; "
+             "initial estimates twice the true values; no rotor limits (as in the paper). "
+             "Gains: Table 2 row 1.", "", f"Status: {m1['status']} ({m1['status_message']}).",
+             ""]
+    lines += _out_table(m1)
+    lines += ["", "![tracking](figures/fig2_sim1_tracking.png)", "",
+              "Final estimates against the true values (errata 18: a scalar Gamma1 hardly "
+              "moves the inertia estimates; a diagonal Gamma1 identifies all four):", "",
+              "| | m [kg] | Ixx | Iyy | Izz [kg m^2] |", "| --- | --- | --- | --- | --- |"]
+    tp = m1["true_params_final"] if "true_params_final" in m1 else None
+    if tp:
+        lines.append("| true (t = 40 s) | " + " | ".join(_fmt(tp[k]) for k in
+                                                        ("m", "Ixx", "Iyy", "Izz")) + " |")
+    for label, m in (("Gamma1 = 0.3193 I", m1), ("Gamma1 = diag(0.3193, 1000, 1000, 1000)", m1d)):
+        e = m["estimates_final"]
+        lines.append(f"| {label} | " + " | ".join(_fmt(e[k]) for k in
+                                                 ("m", "Ixx", "Iyy", "Izz")) + " |")
+    lines += ["", "![estimates](figures/fig3_sim1_estimates.png)", "",
+              "### Sim 1 under rotor limits 0..279 rad/s (errata 13)", "",
+              "| anti-windup | status | RMS z [m] | RMS phi [rad] | final m_hat [kg] | time at "
+              "limits [s] |", "| --- | --- | --- | --- | --- | --- |"]
+    lines.append(f"| (no limits, reference) | {m1['status']} | "
+                 f"{_fmt(m1['outputs']['z']['rms_error'])} | "
+                 f"{_fmt(m1['outputs']['phi']['rms_error'])} | "
+                 f"{_fmt(m1['estimates_final']['m'])} | 0 |")
+    for aw, _r, m in lim_rows:
+        lines.append(f"| {aw} | {m['status']} ({m['status_message']}) | "
+                     f"{_fmt(m['outputs']['z']['rms_error'])} | "
+                     f"{_fmt(m['outputs']['phi']['rms_error'])} | "
+                     f"{_fmt(m['estimates_final']['m'])} | "
+                     f"{_fmt(m['rotors']['time_limits_active_s'])} |")
+    return "\n".join(lines)
+
+
+def _sim2_section(r_on, m_on, r_off, m_off) -> str:
+    lines = ["## Simulation 2: hover under the disturbance of eq. 44 (paper Figs. 4-6)", "",
+             "Hover at 1 m; disturbance (chi_0 corrected, errata 7) acting for 0 <= t < 7.5 s; "
+             "observer with two gains per channel, error poles at -10, -10 (errata 8).", ""]
+    lines += ["| output | RMS error, observer on | RMS error, observer off | ratio |",
+              "| --- | --- | --- | --- |"]
+    for o in OUTPUTS:
+        a = m_on["outputs"][o]["rms_error"]
+        b = m_off["outputs"][o]["rms_error"]
+        lines.append(f"| {o} | {_fmt(a)} | {_fmt(b)} | {_fmt(a / b if b else float('nan'))} |")
+    lines += ["", "![disturbance](figures/fig4_sim2_disturbance.png)", "",
+              "![hover](figures/fig5_sim2_hover.png)", "", "![xy](figures/fig6_sim2_xy.png)"]
+    return "\n".join(lines)
+
+
+def _sim3_section(m3p, m3p_nd, rows, budget: Budget) -> str:
+    lines = ["## Simulation 3 and Table 2: PSO tuning under rotor limits", "",
+             f"Budget per weight setting: {budget.subregions}^3 subregions x "
+             f"{budget.particles} particles x {budget.iterations + 1} swarm evaluations. "
+             "Cost: eq. 31 as printed (SIVCL in rad/s s, SST in s with the absolute 0.01 band, "
+             "SLRS the integral of the squared commanded rotor speeds over 15 s).", "",
+             "### The paper's Table 2 row-1 gains flown here", "",
+             "| | J | LRC_1..4 [rad^2/s] | Su_1..4 | St (z, phi, theta, psi) [s] |",
+             "| --- | --- | --- | --- | --- |"]
+    p = PAPER_TABLE2[0]
+    lines.append(f"| paper | {_fmt(p['best_cost'])} | "
+                 f"{', '.join(_fmt(x) for x in p['lrc'])} | {', '.join(_fmt(x) for x in p['su'])}"
+                 f" | {', '.join(_fmt(x) for x in p['st'])} |")
+    for label, m in (("ours, with disturbance", m3p), ("ours, no disturbance", m3p_nd)):
+        lines.append(f"| {label} | {_fmt(m['cost']['total'])} | "
+                     f"{', '.join(_fmt(x) for x in m['rotors']['integral_w2'])} | "
+                     f"{', '.join(_fmt(x) for x in m.get('ivcl', [None] * 4))} | "
+                     f"{', '.join(_fmt(m['outputs'][o]['settling_time_s']) for o in OUTPUTS)} |")
+    lines += ["", "### Table 2: best gains per weight setting", "",
+              "| weights (a, b, c) | | Lambda | Gamma1 | K_D | best cost | LRC_1..4 | SIVCL | "
+              "St (z, phi, theta, psi) [s] |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for _idx, paper, resd, mb in rows:
+        w = paper["weights"]
+        g = resd["best_gains"]
+        lines.append(f"| {w} | paper | {_fmt(paper['lambda'])} | {_fmt(paper['gamma1'])} | "
+                     f"{_fmt(paper['k_d'])} | {_fmt(paper['best_cost'])} | "
+                     f"{', '.join(_fmt(x) for x in paper['lrc'])} | "
+                     f"{', '.join(_fmt(x) for x in paper['su'])} | "
+                     f"{', '.join(_fmt(x) for x in paper['st'])} |")
+        lines.append(f"| {w} | ours | {_fmt(g.get('lambda'))} | {_fmt(g.get('gamma1'))} | "
+                     f"{_fmt(g.get('k_d'))} | {_fmt(resd['best_cost'])} | "
+                     f"{', '.join(_fmt(x) for x in mb['rotors']['integral_w2'])} | "
+                     f"{_fmt(mb['cost']['sivcl'])} | "
+                     f"{', '.join(_fmt(mb['outputs'][o]['settling_time_s']) for o in OUTPUTS)} |")
+    lines += ["", "Differences from the paper are discussed in docs/paper-deviations.md "
+              "(Table 2 is only partly self-consistent: errata 10, 16, 17).", "",
+              "![pso](figures/fig7a_pso_best_cost.png)", "",
+              "![particles](figures/fig7bcd_pso_particles.png)", "",
+              "![outputs](figures/fig8_sim3_outputs.png)", "",
+              "![rotors](figures/fig9_sim3_rotors.png)"]
+    return "\n".join(lines)
+
+
+def _report_text(sections: list[str], budget: Budget, elapsed: float) -> str:
+    from . import __version__
+
+    head = [f"# adaptquad {__version__}: reproduction of the paper", "",
+            "\"Robust Optimal Adaptive Trajectory Tracking Control of Quadrotor Helicopter\", "
+            "with the corrections in docs/paper-deviations.md.", "",
+            f"Wall time: {elapsed:.0f} s. Tuning budget: {budget}.", ""]
+    return "\n".join(head) + "\n\n".join(sections) + "\n"
+
+
+def load_json(path: Path) -> dict:
+    """Read a JSON file written by adaptquad."""
+    return json.loads(Path(path).read_text())
