@@ -438,6 +438,20 @@ def test_bench_json(capsys):
     assert isinstance(data, dict) and data
 
 
-def test_bench_text(capsys):
-    assert main(["bench", "--flights", "4"]) == 0
-    assert capsys.readouterr().out.strip()
+def test_bench_text(monkeypatch, capsys):
+    import adaptquad.bench
+
+    seen = {}
+
+    def fake(n_flights=256, as_json=False):
+        seen.update(n_flights=n_flights, as_json=as_json)
+        return {"n_flights": n_flights, "flight_steps_per_s": 1.0e6}
+
+    monkeypatch.setattr(adaptquad.bench, "run_bench", fake)
+    monkeypatch.setattr(adaptquad.bench, "format_report", lambda d: f"flights {d['n_flights']}\n",
+                        raising=False)
+    assert main(["bench", "--flights", "7"]) == 0
+    assert seen == {"n_flights": 7, "as_json": False}
+    assert capsys.readouterr().out.strip() == "flights 7"
+    assert main(["-q", "bench", "--flights", "7", "--json"]) == 0
+    assert seen["as_json"] is True and capsys.readouterr().out == ""

@@ -210,20 +210,18 @@ class ClosedLoop:
         return s, qr1, qr2
 
     def regressor(self, y, qr1, qr2) -> np.ndarray:
-        """Y(eta_dot, q_r_dot, q_r_ddot) of eq. 20 with H = diag(m, I), C_I = -S(I eta_dot)."""
-        w = y[9:12]
-        Y = np.zeros((4, 4))
-        Y[0, 0] = qr2[0] + self.g
-        # C_I(eta_dot) q_r_dot = -(I eta_dot) x q_r_dot = q_r_dot x (I eta_dot), linear in I
-        r1 = qr1[1:4]
-        for j in range(3):
-            ej = np.zeros(3)
-            ej[j] = w[j]
-            Y[1:4, 1 + j] = np.cross(r1, ej)
-        Y[1, 1] += qr2[1]
-        Y[2, 2] += qr2[2]
-        Y[3, 3] += qr2[3]
-        return Y
+        """Y(eta_dot, q_r_dot, q_r_ddot) of eq. 20 with H = diag(m, I), C_I = -S(I eta_dot).
+
+        C_I q_r_dot = -(I eta_dot) x q_r_dot = q_r_dot x (I eta_dot), linear in [Ixx, Iyy, Izz].
+        """
+        p, q, r = y[9], y[10], y[11]
+        pr, qrr, rr = qr1[1], qr1[2], qr1[3]
+        return np.array([
+            [qr2[0] + self.g, 0.0, 0.0, 0.0],
+            [0.0, qr2[1], -rr * q, qrr * r],
+            [0.0, rr * p, qr2[2], -pr * r],
+            [0.0, -qrr * p, pr * q, qr2[3]],
+        ])
 
     def dhat(self, y) -> np.ndarray:
         if not self.obs_on:
@@ -232,17 +230,31 @@ class ClosedLoop:
         return self.C @ (y[20:28] + self.Lv @ vel)
 
     def command(self, t, y, jr_omega):
-        """Controller at (t, y) with Jr Omega_r = ``jr_omega``: applied u and applied Jr Omega_r."""
+        """Controller at (t, y) with Jr Omega_r = ``jr_omega``: applied u and applied Jr Omega_r.
+
+        ``jr_omega`` None: Omega_r of the command itself (an algebraic loop, resolved by one
+        fixed-point pass from the command without gyroscopic compensation; Jr Omega_r is ~1e-4
+        of the attitude torques).
+        """
         s, qr1, qr2 = self.errors(t, y)
         Y = self.regressor(y, qr1, qr2)
-        v = Y @ y[12:16] - y[16:20] - self.kd * s
+        v0 = Y @ y[12:16] - y[16:20] - self.kd * s
+        if self.comp_on:
+            v0 -= self.model(y, self.gamma_model) * self.dhat(y)
+        c = 1.0 / (math.cos(y[3]) * math.cos(y[4]))
+        if jr_omega is None:
+            _, jr_omega = self._apply(v0, c)
         # known gyroscopic part C_gyro q_r_dot = -(Jr Omega_r e3) x q_r_dot (errata 3, 15)
+        v = v0.copy()
         v[1] += jr_omega * qr1[2]
         v[2] -= jr_omega * qr1[1]
-        if self.comp_on:
-            v -= self.model(y, self.gamma_model) * self.dhat(y)
+        u_app, jr_app = self._apply(v, c)
+        return u_app, jr_app, s, Y
+
+    def _apply(self, v, c):
+        """u1 = v1 / (cos phi cos theta), rotor speeds, limits (clip w^2): applied u, Jr Omega_r."""
         u = v.copy()
-        u[0] = v[0] / (math.cos(y[3]) * math.cos(y[4]))
+        u[0] = v[0] * c
         w2 = self.Minv @ u
         if self.limits:
             w2 = np.clip(w2, self.wmin2, self.wmax2)
@@ -251,8 +263,7 @@ class ClosedLoop:
         else:
             u_app = u
             w_app = np.sign(w2) * np.sqrt(np.abs(w2))
-        jr_app = self.jr * (-w_app[0] + w_app[1] - w_app[2] + w_app[3])  # errata 4
-        return u_app, jr_app, s, Y
+        return u_app, self.jr * (-w_app[0] + w_app[1] - w_app[2] + w_app[3])  # errata 4
 
     def rhs_held(self, t, y, u, jr_omega, dist, xy_on=True) -> np.ndarray:
         """dy/dt with the inputs u (applied) and Jr Omega_r held, disturbance accelerations dist."""
@@ -299,8 +310,7 @@ class ClosedLoop:
         The gyroscopic compensation needs Omega_r of the command it is part of (an algebraic
         loop); one fixed-point pass resolves it (Jr Omega_r is ~1e-4 of the attitude torques).
         """
-        u0, jr0, _, _ = self.command(t, y, 0.0)
-        u, jr_omega, _, _ = self.command(t, y, jr0)
+        u, jr_omega, _, _ = self.command(t, y, None)
         dist = self.C @ self.chi(t) if self.window(t) else np.zeros(4)
         return self.rhs_held(t, y, u, jr_omega, dist)
 

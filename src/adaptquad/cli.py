@@ -210,14 +210,16 @@ def _cmd_reproduce(args, con: _Console, argv: list[str]) -> int:
 def _cmd_bench(args, con: _Console, argv: list[str]) -> int:
     if args.flights is not None and args.flights < 1:
         raise ConfigError("--flights", args.flights, "must be an integer >= 1")
-    from .bench import run_bench
+    from . import bench
 
     kwargs: dict[str, Any] = {"as_json": args.json}
     if args.flights is not None:
         kwargs["n_flights"] = args.flights
-    data = run_bench(**kwargs)
+    data = bench.run_bench(**kwargs)
     if args.json:
         con.out(json.dumps(data, indent=2, default=str))
+    elif hasattr(bench, "format_report"):
+        con.out(bench.format_report(data).rstrip("\n"))
     else:
         for k, v in data.items():
             con.out(f"{k}: {v}")

@@ -168,7 +168,7 @@ def plot_lyapunov(result, ax=None, fig: Figure | None = None) -> Figure:
     pos = V > 0
     ax.semilogy(result.t[pos], V[pos], "C0", lw=1.2)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel(r"V [J]  (eq. 13: $\frac{1}{2}s^T H s + \frac{1}{2}\tilde a^T "
+    ax.set_ylabel(r"V (eq. 13, mixed units: $\frac{1}{2}s^T H s + \frac{1}{2}\tilde a^T "
                   r"\Gamma_1^{-1}\tilde a$)")
     ax.grid(True, which="both", alpha=0.3)
     ax.set_title(f"Lyapunov function - {result.scenario.name}")

@@ -74,6 +74,7 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_OBS_MODEL] = MODELS[obs.model]
     P[K.P_GAMMA_MODEL] = MODELS[obs.gamma_model]
     P[K.P_NOMINAL:K.P_NOMINAL + 4] = ahat0
+    P[K.P_NOMINAL_INV:K.P_NOMINAL_INV + 4] = 1.0 / ahat0
     if obs.enabled:
         Lv = obs.gain_matrix(A, C)
     else:
@@ -165,16 +166,6 @@ class Summary:
 
     def column(self, offset: int, width: int = 1) -> np.ndarray:
         return self.raw[:, offset:offset + width] if width > 1 else self.raw[:, offset]
-
-    def settling_times(self) -> np.ndarray:
-        """Settling time per output (eq. 29); the duration where an output never settled."""
-        last = self.raw[:, K.S_LAST_EXC:K.S_LAST_EXC + 4]
-        n = self.raw[:, K.S_N_SAMPLES]
-        tc_last = self.raw[:, K.S_T_END]  # informational
-        del tc_last, n
-        st = np.where(last < 0, 0.0, last)
-        ok = self.status_code == K.ST_OK
-        return np.where(ok[:, None], st, self.duration_s)
 
 
 @dataclass

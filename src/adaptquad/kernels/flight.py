@@ -61,6 +61,7 @@ from .layout import (
     P_MAX_RATE,
     P_MAX_SPEED,
     P_NOMINAL,
+    P_NOMINAL_INV,
     P_NORM,
     P_NSCHED,
     P_OBS_BLOCK,
@@ -255,6 +256,10 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist, frozen, ws):
     ixx = a_true[1]
     iyy = a_true[2]
     izz = a_true[3]
+    im = 1.0 / m
+    iixx = 1.0 / ixx
+    iiyy = 1.0 / iyy
+    iizz = 1.0 / izz
     phi = y[3]
     theta = y[4]
     vz = y[8]
@@ -276,15 +281,15 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist, frozen, ws):
         sth = math.sin(theta)
         cpsi = math.cos(y[5])
         spsi = math.sin(y[5])
-        dy[6] = (cphi * sth * cpsi + sphi * spsi) * u1 / m
-        dy[7] = (cphi * sth * spsi - sphi * cpsi) * u1 / m
+        dy[6] = (cphi * sth * cpsi + sphi * spsi) * u1 * im
+        dy[7] = (cphi * sth * spsi - sphi * cpsi) * u1 * im
     else:
         dy[6] = 0.0
         dy[7] = 0.0
-    dy[8] = -g + cphi * cth * u1 / m + dist[0]
-    dy[9] = (q * r * (iyy - izz) - jr_omega * q + u_app[1]) / ixx + dist[1]
-    dy[10] = (r * p * (izz - ixx) + jr_omega * p + u_app[2]) / iyy + dist[2]
-    dy[11] = (p * q * (ixx - iyy) + u_app[3]) / izz + dist[3]
+    dy[8] = -g + cphi * cth * u1 * im + dist[0]
+    dy[9] = (q * r * (iyy - izz) - jr_omega * q + u_app[1]) * iixx + dist[1]
+    dy[10] = (r * p * (izz - ixx) + jr_omega * p + u_app[2]) * iiyy + dist[2]
+    dy[11] = (p * q * (ixx - iyy) + u_app[3]) * iizz + dist[3]
 
     # adaptive laws (eqs. 23, 24): a_hat_dot = -Gamma1 Y^T s, D_hat_dot = Gamma2 s
     if frozen:
@@ -323,25 +328,34 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist, frozen, ws):
     if P[P_OBS_ON] != 0.0:
         mode = P[P_OBS_MODEL]
         if mode == 1.0:
-            am0 = y[Y_AHAT]
             am1 = y[Y_AHAT + 1]
             am2 = y[Y_AHAT + 2]
             am3 = y[Y_AHAT + 3]
+            iam0 = 1.0 / y[Y_AHAT]
+            iam1 = 1.0 / am1
+            iam2 = 1.0 / am2
+            iam3 = 1.0 / am3
         elif mode == 2.0:
-            am0 = m
             am1 = ixx
             am2 = iyy
             am3 = izz
+            iam0 = im
+            iam1 = iixx
+            iam2 = iiyy
+            iam3 = iizz
         else:
-            am0 = P[P_NOMINAL]
             am1 = P[P_NOMINAL + 1]
             am2 = P[P_NOMINAL + 2]
             am3 = P[P_NOMINAL + 3]
+            iam0 = P[P_NOMINAL_INV]
+            iam1 = P[P_NOMINAL_INV + 1]
+            iam2 = P[P_NOMINAL_INV + 2]
+            iam3 = P[P_NOMINAL_INV + 3]
         # model acceleration f + g1 u on the velocity rows (eq. 42, row 2 corrected: errata 5)
-        ws[0] = -g + cphi * cth * u1 / am0
-        ws[1] = (q * r * (am2 - am3) - jr_omega * q + u_app[1]) / am1
-        ws[2] = (r * p * (am3 - am1) + jr_omega * p + u_app[2]) / am2
-        ws[3] = (p * q * (am1 - am2) + u_app[3]) / am3
+        ws[0] = -g + cphi * cth * u1 * iam0
+        ws[1] = (q * r * (am2 - am3) - jr_omega * q + u_app[1]) * iam1
+        ws[2] = (r * p * (am3 - am1) + jr_omega * p + u_app[2]) * iam2
+        ws[3] = (p * q * (am1 - am2) + u_app[3]) * iam3
         ws[4] = vz
         ws[5] = p
         ws[6] = q
@@ -695,9 +709,9 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
         k += 1
 
         # ---- divergence checks ----
-        tot = 0.0
-        for i in range(N_Y):
-            tot += y[i]
+        # non-finite anywhere reaches the plant states within a step; check those and a_hat
+        tot = ((y[2] + y[3]) + (y[4] + y[5])) + ((y[8] + y[9]) + (y[10] + y[11])) + (
+            (y[Y_AHAT] + y[Y_AHAT + 1]) + (y[Y_AHAT + 2] + y[Y_AHAT + 3]))
         if not math.isfinite(tot):
             status = ST_NONFINITE
         elif abs(y[3]) >= max_angle or abs(y[4]) >= max_angle:

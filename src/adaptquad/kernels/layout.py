@@ -87,6 +87,7 @@ P_OBS_COMP = _p.take()  # 1: composite control u_c = u + gamma d_hat (eq. 54)
 P_OBS_MODEL = _p.take()  # 0 nominal, 1 live estimate, 2 true
 P_GAMMA_MODEL = _p.take()  # parameters in gamma (eq. 52): 0 nominal, 1 live estimate, 2 true
 P_NOMINAL = _p.take(4)  # nominal [m, Ixx, Iyy, Izz]
+P_NOMINAL_INV = _p.take(4)  # their inverses
 P_LV = _p.take(32)  # 8x4, row-major
 P_AMLC = _p.take(64)  # A - Lv C (8x8), precomputed
 P_ALV = _p.take(32)  # A Lv (8x4), precomputed

@@ -1,0 +1,133 @@
+"""Batch runs equal single runs bit for bit; divergence is detected and reported, not raised."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import pytest
+
+from adaptquad.kernels import layout as K
+from adaptquad.kernels.flight import empty_outputs, fly_batch
+from adaptquad.scenario import load_scenario
+from adaptquad.simulate import build_params, set_gains, simulate, simulate_batch
+
+DT = 1e-3
+N_STEPS = 2000
+REC_EVERY = 10
+N_REC = N_STEPS // REC_EVERY
+
+
+def _batch_rows():
+    """Six different flights of sim3 (limits, disturbance, observer): gains, true parameters,
+    initial state; the last one diverges (K_D = 1e4, limits off) so a diverged row is part of the batch."""
+    sc = load_scenario("sim3")
+    base = build_params(sc)
+    P = np.tile(base, (6, 1))
+    set_gains(P, ["lambda", "gamma1", "k_d"],
+              [[0.8193, 0.3193, 0.5686], [2.0, 0.3, 1.0], [1.5, 0.1, 2.0],
+               [0.8193, 0.3193, 0.5686], [3.0, 1.0, 0.8], [1.0, 0.3, 1e4]])
+    P[3, K.P_M] *= 1.2
+    P[3, K.P_IXX] *= 0.9
+    P[4, K.P_X0 + 3] = math.radians(-15.0)
+    P[4, K.P_X0 + 2] = 0.5
+    P[2, K.P_X0 + 9] = 0.3
+    P[5, K.P_LIMITS_ON] = 0.0  # rotor limits would bound the torques and prevent the blow-up
+    return P
+
+
+def _run(P):
+    P = np.ascontiguousarray(np.atleast_2d(P))
+    S, R = empty_outputs(P.shape[0], N_REC)
+    fly_batch(P, DT, 1, N_STEPS, REC_EVERY, S, R)
+    return S, R
+
+
+@pytest.fixture(scope="module")
+def batch():
+    P = _batch_rows()
+    return P, _run(P)
+
+
+def test_rows_differ_and_last_diverges(batch):
+    P, (S, R) = batch
+    assert list(S[:5, K.S_STATUS]) == [K.ST_OK] * 5
+    assert K.STATUS_NAMES[int(S[5, K.S_STATUS])] == "diverged"
+    finals = S[:5, K.S_Y:K.S_Y + 12]
+    assert len({tuple(f) for f in finals}) == 5  # five genuinely different flights
+
+
+def test_batch_equals_single_flights(batch):
+    P, (S, R) = batch
+    for i in range(P.shape[0]):
+        Si, Ri = _run(P[i:i + 1])
+        assert np.array_equal(Si[0], S[i]), i
+        assert np.array_equal(Ri[0], R[i], equal_nan=True), i  # NaN: rows after a divergence
+
+
+def test_thread_count_does_not_change_results(batch):
+    P, (S, R) = batch
+    old = numba.get_num_threads()
+    try:
+        out = {}
+        for n in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(n)
+            out[n] = _run(P)
+    finally:
+        numba.set_num_threads(old)
+    for S_n, R_n in out.values():
+        assert np.array_equal(S_n, S)
+        assert np.array_equal(R_n, R, equal_nan=True)
+
+
+def test_simulate_batch_equals_simulate():
+    sc = load_scenario("hover").replace(**{"simulation.duration_s": 1.0})
+    P = np.tile(build_params(sc), (3, 1))
+    set_gains(P, ["k_d"], [[1.0], [2.0], [0.5]])
+    summ = simulate_batch(P, sc)
+    for i, kd in enumerate((1.0, 2.0, 0.5)):
+        r = simulate(sc.replace(**{"gains.k_d": kd}))
+        assert np.array_equal(r.summary.raw[0], summ.raw[i])
+
+
+def test_huge_kd_diverges_with_status():
+    # K_D = 1e4 with a 1 ms hold: the sampled roll loop multiplies s by about 1 - K_D Tc / Ixx
+    # = -1.3e3 per sample, so the rates explode within a few samples. Rotor limits off (they
+    # would bound the torques).
+    sc = load_scenario("hover").replace(**{"gains.k_d": 1e4, "rotors.limits": False,
+                                           "simulation.duration_s": 2.0})
+    r = simulate(sc)  # returned, not raised
+    assert r.status == "diverged"
+    assert r.status_code in (K.ST_NONFINITE, K.ST_RATE)
+    t_end = float(r.summary.t_end[0])
+    assert 0.0 < t_end < 0.05
+    reason = K.STATUS_REASONS[r.status_code]
+    assert r.status_message == f"{reason} at t = {t_end:.3f} s"
+    # the records stop at the last control sample before the divergence
+    assert r.t[-1] == pytest.approx(t_end - 1e-3, abs=1e-12)
+    assert np.all(np.abs(r.states[:, 9:12]) <= sc.limits.max_rate_rad_s)
+    final = r.summary.final_state[0]
+    if r.status_code == K.ST_RATE:
+        assert np.max(np.abs(final[9:12])) > sc.limits.max_rate_rad_s
+    assert np.isfinite(r.cost) and r.cost > sc.tuning.divergence_penalty
+
+
+def test_roll_beyond_limit_gives_attitude_status():
+    # 85 deg roll rolling on at 200 deg/s, a controller far too weak to stop it: roll passes
+    # 90 deg after about 25 ms
+    sc = load_scenario("hover").replace(**{
+        "initial.attitude_deg": [85.0, 0.0, 0.0], "initial.rates_deg_s": [200.0, 0.0, 0.0],
+        "gains.k_d": 1e-4, "gains.lambda": 1e-3, "rotors.limits": False,
+        "simulation.duration_s": 1.0})
+    r = simulate(sc)
+    assert r.status == "diverged"
+    assert r.status_code == K.ST_ATTITUDE
+    t_end = float(r.summary.t_end[0])
+    assert 0.02 < t_end < 0.03
+    assert "roll or pitch beyond the limit" in r.status_message
+    assert f"t = {t_end:.3f} s" in r.status_message
+    # crossing between the last record and the final state
+    assert np.all(np.abs(r.states[:, 3]) < math.pi / 2)
+    assert abs(r.summary.final_state[0][3]) >= math.pi / 2
+    assert r.t[-1] == pytest.approx(t_end - 1e-3, abs=1e-12)

@@ -1,0 +1,103 @@
+"""The kernel's closed loop agrees with the independent DOP853 reference model.
+
+dt = Tc = 1 ms, 10 s flights, comparison at every recorded control sample of the 12 plant states,
+a_hat (4), D_hat (4), the observer's d_hat (4) and the final state. Tolerance 1e-6 absolute
+(the issue's requirement): RK4 at 1 ms on these dynamics has a global error of ~1e-12..1e-9
+(see test_integrator for the dt^4 law), the reference is converged to ~1e-10 relative, so a
+modelling difference (a sign, a lag of one sample, a wrong parameter) shows up as >> 1e-6 while
+integration error does not. The measured maxima are asserted a second time, tighter, so a
+regression in accuracy is visible before it reaches 1e-6.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from reference_model import simulate_reference
+
+from adaptquad.kernels import layout as K
+from adaptquad.scenario import load_scenario
+from adaptquad.simulate import simulate
+
+TOL = 1e-6
+
+
+def _sim1():
+    # Sim 1 tracking, estimates 100 % off; the schedule moved inside the 10 s (2.5, 5, 7.5 s)
+    return load_scenario("sim1").replace(**{
+        "simulation.duration_s": 10.0, "plant.schedule_times_s": [2.5, 5.0, 7.5],
+        "plant.schedule_factors": [1.1, 1.2, 1.3]})
+
+
+def _sim2():
+    # hover with the disturbance of eq. 44 switched off at 7.5 s, observer + composite control on
+    return load_scenario("sim2").replace(**{"simulation.duration_s": 10.0})
+
+
+def _sim3():
+    # set point from 10 deg attitude, 20 % uncertainty, limits 0..279 rad/s, disturbance, observer
+    return load_scenario("sim3").replace(**{"simulation.duration_s": 10.0})
+
+
+CASES = {"sim1": (_sim1, 1e-10), "sim2": (_sim2, 1e-8), "sim3": (_sim3, 1e-7)}
+# second (regression) bounds: ~20-100x the measured maxima 5.4e-13 (sim1), 2.5e-10 (sim2, d_hat),
+# 3.4e-9 (sim3, d_hat)
+
+
+@pytest.fixture(scope="module", params=sorted(CASES))
+def pair(request):
+    make, tight = CASES[request.param]
+    sc = make()
+    assert sc.simulation.dt_s == 1e-3 and sc.simulation.control_period_s == 1e-3
+    return request.param, sc, simulate(sc), simulate_reference(sc), tight
+
+
+def test_same_samples(pair):
+    _, sc, r, ref, _ = pair
+    assert r.status == "ok"
+    assert len(r.t) == len(ref.t) == 10000
+    assert np.array_equal(r.t, ref.t)
+
+
+def test_states_agree(pair):
+    name, sc, r, ref, tight = pair
+    diffs = {
+        "states": np.max(np.abs(r.states - ref.states), axis=0),
+        "estimates": np.max(np.abs(r.estimates - ref.estimates), axis=0),
+        "dhat_bias": np.max(np.abs(r.dhat_bias - ref.dhat_bias), axis=0),
+        "disturbance_estimate": np.max(np.abs(r.disturbance_estimate
+                                              - ref.disturbance_estimate), axis=0),
+        "final": np.abs(r.summary.final_state[0] - ref.final[:K.N_Y]),
+    }
+    print(name, {k: float(v.max()) for k, v in diffs.items()})
+    for k, v in diffs.items():
+        assert np.all(v < TOL), (name, k, v)
+        assert np.all(v < tight), (name, k, v)
+
+
+def test_commands_agree(pair):
+    # rotor commands: relative to the ~230 rad/s speeds (measured max difference 1.3e-7 rad/s)
+    name, sc, r, ref, _ = pair
+    assert np.max(np.abs(r.w_cmd - ref.w_cmd)) < 1e-6 * 300
+    assert np.max(np.abs(r.w_app - ref.w_app)) < 1e-6 * 300
+    np.testing.assert_allclose(r.u_app, ref.u_app, rtol=0, atol=1e-6)
+
+
+def test_scenario_features_exercised(pair):
+    """Each case really contains what it claims to test."""
+    name, sc, r, ref, _ = pair
+    if name == "sim1":
+        # the true parameters step three times within the flight, estimates start 100 % off
+        assert len(np.unique(r.true_params[:, 0])) == 4
+        assert r.estimates[0, 0] == pytest.approx(2 * 0.65)
+        assert np.max(np.abs(r.reference[:, 0])) > 9.0
+    elif name == "sim2":
+        assert sc.observer.enabled and sc.observer.compensate
+        assert np.max(np.abs(r.disturbance_estimate[:, 0])) > 1.0
+        assert np.all(r.disturbance[r.t >= 7.5] == 0.0) and np.any(r.disturbance[r.t < 7.5] != 0)
+    else:
+        assert sc.rotors.limits and sc.observer.enabled
+        early = r.t < 0.5
+        assert np.any(r.w_cmd[early] > 279.0)
+        assert np.all(r.w_app <= 279.0)
+        assert np.sum(r.saturated) > 100
