@@ -21,7 +21,7 @@ N_REC = N_STEPS // REC_EVERY
 
 def _batch_rows():
     """Six different flights of sim3 (limits, disturbance, observer): gains, true parameters,
-    initial state; the last one diverges (K_D = 1e4, limits off) so a diverged row is part of the batch."""
+    initial state; the last one diverges (K_D = 1e4, limits off): a diverged row in the batch."""
     sc = load_scenario("sim3")
     base = build_params(sc)
     P = np.tile(base, (6, 1))
@@ -131,3 +131,17 @@ def test_roll_beyond_limit_gives_attitude_status():
     assert np.all(np.abs(r.states[:, 3]) < math.pi / 2)
     assert abs(r.summary.final_state[0][3]) >= math.pi / 2
     assert r.t[-1] == pytest.approx(t_end - 1e-3, abs=1e-12)
+
+
+def test_nonfinite_observer_state_is_detected():
+    """A NaN in the observer state alone (no feedback into the plant) is a divergence."""
+    sc = load_scenario("sim2")
+    A = np.asarray(sc.disturbance.A)
+    C = np.asarray(sc.disturbance.C)
+    L = sc.observer.gain_matrix(A, C)
+    L[0, 0] = -200.0  # unstable observer error dynamics
+    sc = sc.replace(**{"observer.structure": "matrix", "observer.L": L.tolist(),
+                       "observer.compensate": False, "simulation.duration_s": 10.0})
+    r = simulate(sc)
+    assert r.status == "diverged"
+    assert r.status_message.startswith("non-finite state at t = ")

@@ -455,3 +455,15 @@ def test_bench_text(monkeypatch, capsys):
     assert capsys.readouterr().out.strip() == "flights 7"
     assert main(["-q", "bench", "--flights", "7", "--json"]) == 0
     assert seen["as_json"] is True and capsys.readouterr().out == ""
+
+
+@pytest.mark.slow
+def test_reproduce_quick_real(tmp_path, capsys):
+    out = tmp_path / "repro"
+    assert main(["-q", "reproduce", "--quick", "--out", str(out)]) == 0
+    assert capsys.readouterr().out == ""
+    reports = list(out.glob("*.md"))
+    assert reports and reports[0].read_text().strip()
+    # a finished reproduction is not overwritten without --force
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 2
+    _one_error(capsys, "force")

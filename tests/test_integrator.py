@@ -29,7 +29,8 @@ def case():
         "simulation.duration_s": 2.0, "simulation.control_period_s": TC, "simulation.dt_s": TC,
         "disturbance.t_off_s": 100.0, "reference.offset": [1.0, 0.0, 0.0, 0.0],
         "reference.amplitude": [1.0, 10.0, 10.0, 10.0], "reference.omega_rad_s": [0.5] * 4,
-        "estimates.factor": 2.0, "initial.attitude_deg": [10.0, 10.0, 10.0]})
+        "estimates.factor": 2.0, "initial.attitude_deg": [10.0, 10.0, 10.0],
+        "observer.model": "nominal", "observer.gamma_model": "estimate"})
     ref = simulate_reference(sc, step=TC, rtol=1e-12, atol=1e-14)
     ref_loose = simulate_reference(sc, step=TC, rtol=1e-10, atol=1e-12)
     return sc, ref, ref_loose

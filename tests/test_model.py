@@ -13,7 +13,13 @@ import pytest
 
 from adaptquad.errors import ConfigError
 from adaptquad.kernels import layout as K
-from adaptquad.kernels.flight import allocation, allocation_inverse, derivative, empty_outputs, fly_batch
+from adaptquad.kernels.flight import (
+    allocation,
+    allocation_inverse,
+    derivative,
+    empty_outputs,
+    fly_batch,
+)
 from adaptquad.params import Vehicle
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, simulate

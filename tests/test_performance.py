@@ -128,11 +128,14 @@ def _rel(a, b):
 
 @pytest.fixture(scope="module")
 def flights():
+    # sim3 with the nominal observer model keeps the rotor limits active for ~1 s (with the
+    # scenario's true-model observer they are active at t = 0 only)
+    sim3 = load_scenario("sim3").replace(**{"observer.model": "nominal"})
     return {
-        "sim3": simulate(load_scenario("sim3")),
+        "sim3": simulate(sim3),
         "sim1": simulate(load_scenario("sim1")),
         # a coarser control period (5 integration steps per sample) and a relative band
-        "sim3_tc5": simulate(load_scenario("sim3").replace(
+        "sim3_tc5": simulate(sim3.replace(
             **{"simulation.control_period_s": 0.005, "cost.settling": "relative"})),
     }
 

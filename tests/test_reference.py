@@ -17,7 +17,7 @@ from reference_model import simulate_reference
 
 from adaptquad.kernels import layout as K
 from adaptquad.scenario import load_scenario
-from adaptquad.simulate import simulate
+from adaptquad.simulate import build_params, simulate
 
 TOL = 1e-6
 
@@ -35,27 +35,60 @@ def _sim2():
 
 
 def _sim3():
-    # set point from 10 deg attitude, 20 % uncertainty, limits 0..279 rad/s, disturbance, observer
-    return load_scenario("sim3").replace(**{"simulation.duration_s": 10.0})
+    # set point from 10 deg attitude, 20 % uncertainty, limits 0..279 rad/s, disturbance, observer.
+    # The observer model is pinned to "nominal": with it the limits are active for ~900 samples
+    # (with model "true", the scenario file's current choice, only the t = 0 sample saturates).
+    return load_scenario("sim3").replace(**{"simulation.duration_s": 10.0,
+                                            "observer.model": "nominal",
+                                            "observer.gamma_model": "estimate"})
 
 
-CASES = {"sim1": (_sim1, 1e-10), "sim2": (_sim2, 1e-8), "sim3": (_sim3, 1e-7)}
-# second (regression) bounds: ~20-100x the measured maxima 5.4e-13 (sim1), 2.5e-10 (sim2, d_hat),
-# 3.4e-9 (sim3, d_hat)
+def _variants():
+    # paths the paper scenarios leave unused: D_hat (gamma2 > 0), freeze anti-windup under rotor
+    # limits, the observer on the live estimates (errata 14), gamma on the true parameters, and
+    # a hold of two RK4 steps (dt = 0.5 ms, Tc = 1 ms), and a full observer gain matrix (not
+    # block-diagonal: the kernel's general observer path; sim2/sim3 use the block fast path).
+    # With the live estimates in the observer m_hat falls to ~0.17 kg and the observer is fast:
+    # at dt = 1 ms the RK4 error of d_hat is
+    # 1.5e-6 (measured; it falls 16x per halving of dt: 9.5e-8 at 0.5 ms, 6.0e-9 at 0.25 ms, so it
+    # is integration error, not a model difference), hence dt = 0.5 ms here. No schedule and the
+    # window open throughout, so the reference may sample them per control period.
+    base = load_scenario("sim3")
+    A = np.asarray(base.disturbance.A)
+    C = np.asarray(base.disturbance.C)
+    # two-gain Lv (poles -10, -10) plus 0.5 in every entry: A - L C stays stable (max Re -6.6)
+    L = base.observer.gain_matrix(A, C) + 0.5
+    return base.replace(**{
+        "observer.structure": "matrix", "observer.L": L.tolist(),
+        "simulation.duration_s": 3.0, "simulation.dt_s": 5e-4,
+        "gains.gamma2": [0.5, 0.01, 0.01, 0.01],
+        "adaptation.antiwindup": "freeze", "observer.model": "estimate",
+        "observer.gamma_model": "true", "reference.amplitude": [0.5, 5.0, 5.0, 5.0],
+        "reference.omega_rad_s": [1.0] * 4})
+
+
+# name -> (scenario, regression bound on states/estimates/D_hat/d_hat, reference step).
+# Regression bounds ~20-100x the measured maxima: 9.5e-13 (sim1), 2.5e-10 (sim2, d_hat),
+# 3.4e-9 (sim3, d_hat), 9.5e-8 (variants, d_hat). kappa and the final state (which holds kappa,
+# |kappa| up to ~130 in sim3) are held to TOL only.
+CASES = {"sim1": (_sim1, 1e-10, None), "sim2": (_sim2, 1e-8, None),
+         "sim3": (_sim3, 1e-7, None), "variants": (_variants, 2e-6, 1e-3)}
 
 
 @pytest.fixture(scope="module", params=sorted(CASES))
 def pair(request):
-    make, tight = CASES[request.param]
+    make, tight, step = CASES[request.param]
     sc = make()
-    assert sc.simulation.dt_s == 1e-3 and sc.simulation.control_period_s == 1e-3
-    return request.param, sc, simulate(sc), simulate_reference(sc), tight
+    assert sc.simulation.control_period_s == 1e-3
+    if request.param != "variants":
+        assert sc.simulation.dt_s == 1e-3
+    return request.param, sc, simulate(sc), simulate_reference(sc, step=step), tight
 
 
 def test_same_samples(pair):
     _, sc, r, ref, _ = pair
     assert r.status == "ok"
-    assert len(r.t) == len(ref.t) == 10000
+    assert len(r.t) == len(ref.t) == round(sc.simulation.duration_s / 1e-3)
     assert np.array_equal(r.t, ref.t)
 
 
@@ -67,11 +100,15 @@ def test_states_agree(pair):
         "dhat_bias": np.max(np.abs(r.dhat_bias - ref.dhat_bias), axis=0),
         "disturbance_estimate": np.max(np.abs(r.disturbance_estimate
                                               - ref.disturbance_estimate), axis=0),
+    }
+    loose = {
+        "kappa": np.max(np.abs(r.kappa - ref.kappa), axis=0),
         "final": np.abs(r.summary.final_state[0] - ref.final[:K.N_Y]),
     }
-    print(name, {k: float(v.max()) for k, v in diffs.items()})
-    for k, v in diffs.items():
+    print(name, {k: float(v.max()) for k, v in {**diffs, **loose}.items()})
+    for k, v in {**diffs, **loose}.items():
         assert np.all(v < TOL), (name, k, v)
+    for k, v in diffs.items():
         assert np.all(v < tight), (name, k, v)
 
 
@@ -86,6 +123,8 @@ def test_commands_agree(pair):
 def test_scenario_features_exercised(pair):
     """Each case really contains what it claims to test."""
     name, sc, r, ref, _ = pair
+    # kernel observer/exosystem path: general 8x8 for "variants", block-diagonal otherwise
+    assert build_params(sc)[K.P_OBS_BLOCK] == (0.0 if name == "variants" else 1.0)
     if name == "sim1":
         # the true parameters step three times within the flight, estimates start 100 % off
         assert len(np.unique(r.true_params[:, 0])) == 4
@@ -95,6 +134,13 @@ def test_scenario_features_exercised(pair):
         assert sc.observer.enabled and sc.observer.compensate
         assert np.max(np.abs(r.disturbance_estimate[:, 0])) > 1.0
         assert np.all(r.disturbance[r.t >= 7.5] == 0.0) and np.any(r.disturbance[r.t < 7.5] != 0)
+    elif name == "variants":
+        assert np.max(np.abs(r.dhat_bias[:, 0])) > 0.1  # D_hat moves
+        assert np.sum(r.saturated) > 1000
+        # frozen adaptation: no change of a_hat or D_hat over a saturated hold
+        step = np.abs(np.diff(np.hstack([r.estimates, r.dhat_bias]), axis=0)).max(axis=1)
+        assert np.all(step[r.saturated[:-1]] == 0.0)
+        assert np.max(step[~r.saturated[:-1]]) > 1e-3
     else:
         assert sc.rotors.limits and sc.observer.enabled
         early = r.t < 0.5

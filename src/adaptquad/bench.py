@@ -404,6 +404,7 @@ def run_bench(n_flights: int = 256, as_json: bool = False, seed: int = 0,
         "threading_layer": None,
         "seed": seed,
         "repeats": repeats,
+        "loadavg_start": list(os.getloadavg()),
     }
 
     # ---- compile time / cache ------------------------------------------------------------
@@ -466,6 +467,7 @@ def run_bench(n_flights: int = 256, as_json: bool = False, seed: int = 0,
                                        for c in np.unique(codes_s)}
     out["kernel_wall_s"] = wall
     out["kernel_wall_s_all"] = times
+    out["kernel_flight_steps_per_s_best"] = st["flight_steps"] / min(times)
     out["kernel_flight_steps"] = st["flight_steps"]
     out["kernel_flight_steps_per_s"] = st["flight_steps_per_s"]
     out["flights_per_s"] = st["flights_per_s"]
@@ -554,6 +556,7 @@ def run_bench(n_flights: int = 256, as_json: bool = False, seed: int = 0,
     out["max_abs_state_diff_by_group"] = {k: max(v) if v else None for k, v in per_group.items()}
     out["agreement_ok"] = bool(diffs) and max(diffs) < AGREEMENT_TOL
     out["agreement_tolerance"] = AGREEMENT_TOL
+    out["loadavg_end"] = list(os.getloadavg())
     out["bench_wall_s"] = time.perf_counter() - t_start
     return out
 

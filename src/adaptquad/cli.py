@@ -77,20 +77,28 @@ def _load(source: str, sets: dict[str, Any]):
     return apply_overrides(load_scenario(source), sets)
 
 
-def _progress_bar(con: _Console, desc: str) -> tuple[Callable[[int, int], None] | None,
-                                                     Callable[[], None]]:
-    """A ``progress(n_done, n_total)`` callable driving a tqdm bar, and its closer."""
+def _progress_bar(con: _Console, desc: str, total: int | None = None
+                  ) -> tuple[Callable[[int, int], None] | None, Callable[[], None]]:
+    """A ``progress(n_done, n_total)`` callable driving a tqdm bar (with time left), and its
+    closer; ``(None, no-op)`` when bars are off."""
     if not con.bars:
         return None, lambda: None
     from tqdm import tqdm
 
     state: dict[str, Any] = {}
 
-    def progress(done: int, total: int) -> None:
+    def make(n: int | None):
+        return tqdm(total=n, desc=desc, unit="subregion", file=sys.stderr, dynamic_ncols=True)
+
+    if total is not None:
+        state["bar"] = make(total)
+
+    def progress(done: int, n_total: int) -> None:
         bar = state.get("bar")
         if bar is None:
-            bar = state["bar"] = tqdm(total=total, desc=desc, unit="sub", file=sys.stderr,
-                                      dynamic_ncols=True)
+            bar = state["bar"] = make(n_total)
+        if bar.total != n_total:
+            bar.total = n_total
         bar.update(done - bar.n)
 
     def close() -> None:
@@ -179,7 +187,8 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
     from .objective import tune_scenario
 
     started = now_iso()
-    progress, close = _progress_bar(con, f"tune {sc.name}")
+    n_sub = sc.tuning.subregions ** len(sc.tuning.parameters)
+    progress, close = _progress_bar(con, f"tune {sc.name}", n_sub)
     try:
         result = tune_scenario(sc, out, workers=args.workers, dask=args.dask,
                                progress=progress, force=args.force)
@@ -327,6 +336,11 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except OSError as exc:
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+    except (MemoryError, OverflowError) as exc:  # e.g. a huge simulation.duration_s / dt_s
+        print(f"{PROG}: error: the run is too large ({type(exc).__name__}: {_one_line(exc)}); "
+              "reduce simulation.duration_s or raise simulation.dt_s / record_every",
+              file=sys.stderr)
         return 1
 
 

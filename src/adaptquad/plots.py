@@ -238,3 +238,18 @@ def save_figure(fig: Figure, path) -> Path:
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(p, dpi=120, format="png")
     return p
+
+
+def standard_figures(result) -> dict:
+    """The figures of one flight, by file stem: tracking, estimates, rotors, x-y, Lyapunov, and
+    the disturbance with its estimate when the observer is on."""
+    figs = {
+        "tracking": plot_tracking(result),
+        "estimates": plot_estimates(result),
+        "rotors": plot_rotors(result),
+        "xy": plot_xy(result),
+        "lyapunov": plot_lyapunov(result),
+    }
+    if result.scenario.observer.enabled:
+        figs["disturbance"] = plot_disturbance(result)
+    return figs

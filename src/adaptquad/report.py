@@ -36,6 +36,11 @@ PAPER_TABLE2 = [
 ]
 
 
+# Sim 1 under limits: after 20 s the true mass (1.2-1.3 x) needs more than the rotors' 9.75 N at
+# the bottom of the altitude sine, so tracking is compared on 5-20 s as well
+SIM1_WINDOWS = {"5-20 s": (5.0, 20.0)}
+
+
 @dataclass(frozen=True)
 class Budget:
     """PSO budget of one tuning run."""
@@ -82,13 +87,21 @@ class _Progress:
             self.bar.close()
 
 
-def _flight(result, folder: Path, command: str | None):
+def _flight(result, folder: Path, command: str | None, windows=None):
+    from .performance import flight_metrics
     from .results import write_flight
 
     write_flight(result, folder, command=command, force=True)
-    from .performance import flight_metrics
+    return flight_metrics(result, windows=windows)
 
-    return flight_metrics(result)
+
+# trajectories of the reproduction are recorded every 10 ms (figures and CSV files); the
+# whole-flight metrics and the index come from the kernel's online sums at every sample
+RECORD_EVERY = 10
+
+
+def _load(name: str):
+    return load_scenario(name).replace(**{"simulation.record_every": RECORD_EVERY})
 
 
 def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progress: bool = True,
@@ -117,9 +130,9 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
     sections: list[str] = []
     try:
         # ---------------- Sim 1 ----------------
-        sc1 = load_scenario("sim1")
+        sc1 = _load("sim1")
         r1 = simulate(sc1)
-        m1 = _flight(r1, out / "sim1" / "paper", "reproduce")
+        m1 = _flight(r1, out / "sim1" / "paper", "reproduce", windows=SIM1_WINDOWS)
         sc1d = sc1.replace(**{"gains.gamma1": [0.3193, 1000.0, 1000.0, 1000.0]})
         r1d = simulate(sc1d)
         m1d = _flight(r1d, out / "sim1" / "diagonal-gamma1", "reproduce")
@@ -131,16 +144,17 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
         bar.step("sim1")
         # Sim 1 under rotor limits: without and with anti-windup (errata 13)
         lim_rows = []
-        for aw in ("none", "projection", "both"):
+        for aw in ("none", "freeze", "projection", "both"):
             sc = sc1.replace(**{"rotors.limits": True, "adaptation.antiwindup": aw})
             r = simulate(sc)
-            m = _flight(r, out / "sim1" / f"limits-antiwindup-{aw}", "reproduce")
+            m = _flight(r, out / "sim1" / f"limits-antiwindup-{aw}", "reproduce",
+                        windows=SIM1_WINDOWS)
             lim_rows.append((aw, r, m))
         bar.step("sim1 limits")
         sections.append(_sim1_section(r1, m1, r1d, m1d, lim_rows))
 
         # ---------------- Sim 2 ----------------
-        sc2 = load_scenario("sim2")
+        sc2 = _load("sim2")
         r_on = simulate(sc2.replace(**{"observer.enabled": True}))
         r_off = simulate(sc2.replace(**{"observer.enabled": False}))
         m_on = _flight(r_on, out / "sim2" / "observer-on", "reproduce")
@@ -152,7 +166,7 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
         sections.append(_sim2_section(r_on, m_on, r_off, m_off))
 
         # ---------------- Sim 3: paper gains ----------------
-        sc3 = load_scenario("sim3")
+        sc3 = _load("sim3")
         r3p = simulate(sc3)
         m3p = _flight(r3p, out / "sim3" / "paper-row1-gains", "reproduce")
         r3p_nd = simulate(sc3.replace(**{"disturbance.enabled": False}))
@@ -235,15 +249,17 @@ def _sim1_section(r1, m1, r1d, m1d, lim_rows) -> str:
                                                  ("m", "Ixx", "Iyy", "Izz")) + " |")
     lines += ["", "![estimates](figures/fig3_sim1_estimates.png)", "",
               "### Sim 1 under rotor limits 0..279 rad/s (errata 13)", "",
-              "| anti-windup | status | RMS z [m] | RMS phi [rad] | final m_hat [kg] | time at "
-              "limits [s] |", "| --- | --- | --- | --- | --- | --- |"]
+              "| anti-windup | status | RMS z [m] | RMS z, 5-20 s [m] | RMS phi [rad] | final "
+              "m_hat [kg] | time at limits [s] |", "| --- | --- | --- | --- | --- | --- | --- |"]
     lines.append(f"| (no limits, reference) | {m1['status']} | "
                  f"{_fmt(m1['outputs']['z']['rms_error'])} | "
+                 f"{_fmt(m1['outputs']['z']['windows']['5-20 s']['rms_error'])} | "
                  f"{_fmt(m1['outputs']['phi']['rms_error'])} | "
                  f"{_fmt(m1['estimates_final']['m'])} | 0 |")
     for aw, _r, m in lim_rows:
         lines.append(f"| {aw} | {m['status']} ({m['status_message']}) | "
                      f"{_fmt(m['outputs']['z']['rms_error'])} | "
+                     f"{_fmt(m['outputs']['z']['windows']['5-20 s']['rms_error'])} | "
                      f"{_fmt(m['outputs']['phi']['rms_error'])} | "
                      f"{_fmt(m['estimates_final']['m'])} | "
                      f"{_fmt(m['rotors']['time_limits_active_s'])} |")
@@ -281,7 +297,7 @@ def _sim3_section(m3p, m3p_nd, rows, budget: Budget) -> str:
     for label, m in (("ours, with disturbance", m3p), ("ours, no disturbance", m3p_nd)):
         lines.append(f"| {label} | {_fmt(m['cost']['total'])} | "
                      f"{', '.join(_fmt(x) for x in m['rotors']['integral_w2'])} | "
-                     f"{', '.join(_fmt(x) for x in m.get('ivcl', [None] * 4))} | "
+                     f"{', '.join(_fmt(x) for x in m['rotors']['ivcl'])} | "
                      f"{', '.join(_fmt(m['outputs'][o]['settling_time_s']) for o in OUTPUTS)} |")
     lines += ["", "### Table 2: best gains per weight setting", "",
               "| weights (a, b, c) | | Lambda | Gamma1 | K_D | best cost | LRC_1..4 | SIVCL | "
@@ -316,7 +332,7 @@ def _report_text(sections: list[str], budget: Budget, elapsed: float) -> str:
             "\"Robust Optimal Adaptive Trajectory Tracking Control of Quadrotor Helicopter\", "
             "with the corrections in docs/paper-deviations.md.", "",
             f"Wall time: {elapsed:.0f} s. Tuning budget: {budget}.", ""]
-    return "\n".join(head) + "\n\n".join(sections) + "\n"
+    return "\n".join(head) + "\n" + "\n\n".join(sections) + "\n"
 
 
 def load_json(path: Path) -> dict:

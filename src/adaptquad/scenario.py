@@ -33,6 +33,8 @@ MODELS = {"nominal": 0, "estimate": 1, "true": 2}
 OBSERVER_STRUCTURES = ("two-gain", "paper", "matrix")
 SETTLING_MODES = ("relative", "absolute")
 GAIN_NAMES = ("lambda", "gamma1", "k_d", "gamma2")
+MAX_STEPS = 1e8  # integration steps per flight (28 h of flight at 1 ms)
+MAX_SUBREGIONS = 100_000
 
 
 def paper_exosystem() -> tuple[list[list[float]], list[list[float]], list[float]]:
@@ -118,6 +120,10 @@ class Simulation:
         if abs(d / dt - round(d / dt)) > 1e-6 * max(1.0, d / dt):
             raise ConfigError("simulation.duration_s", self.duration_s,
                               f"must be an integer multiple of dt_s = {dt}")
+        if d / dt > MAX_STEPS:
+            raise ConfigError("simulation.dt_s", self.dt_s,
+                              f"duration_s / dt_s = {d / dt:.3g} steps; at most {MAX_STEPS:.0e} "
+                              "steps per flight are allowed")
         if isinstance(self.record_every, bool) or not isinstance(self.record_every, int) \
                 or self.record_every < 1:
             raise ConfigError("simulation.record_every", self.record_every,
@@ -496,6 +502,9 @@ class Tuning:
             low = 0 if n in ("iterations", "seed") else 1
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ConfigError(f"tuning.{n}", v, f"must be an integer >= {low}")
+        if self.subregions ** len(self.parameters) > MAX_SUBREGIONS:
+            raise ConfigError("tuning.subregions", self.subregions,
+                              f"subregions^{len(self.parameters)} must be <= {MAX_SUBREGIONS}")
         object.__setattr__(self, "w0", check_finite("tuning.w0", self.w0))
         object.__setattr__(self, "alpha", check_positive("tuning.alpha", self.alpha))
         object.__setattr__(self, "xi1", check_finite("tuning.xi1", self.xi1))

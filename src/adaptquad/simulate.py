@@ -18,6 +18,7 @@ from .kernels import layout as K
 from .kernels.flight import empty_outputs, fly_batch
 from .scenario import ANTIWINDUP, MODELS, OUTPUTS, PARAMS, Scenario
 
+MAX_RECORD_BYTES = 4e9
 GAIN_OFFSETS = {"lambda": K.P_LAMBDA, "gamma1": K.P_GAMMA1, "k_d": K.P_KD, "gamma2": K.P_GAMMA2}
 
 
@@ -250,6 +251,12 @@ def simulate(sc: Scenario, gains: dict | None = None) -> SimResult:
         set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float))
     n_ctrl = -(-sim.n_steps // sim.ratio)
     n_rec = -(-n_ctrl // sim.record_every)
+    if n_rec * K.N_R * 8 > MAX_RECORD_BYTES:
+        from .errors import ConfigError
+
+        raise ConfigError("simulation.record_every", sim.record_every,
+                          f"the record would take {n_rec * K.N_R * 8 / 1e9:.1f} GB; raise "
+                          f"record_every so that it stays below {MAX_RECORD_BYTES / 1e9:.0f} GB")
     S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every)
     r = R[0]
     n = int(np.sum(np.isfinite(r[:, K.R_T])))

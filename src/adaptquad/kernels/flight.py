@@ -709,9 +709,18 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
         k += 1
 
         # ---- divergence checks ----
-        # non-finite anywhere reaches the plant states within a step; check those and a_hat
-        tot = ((y[2] + y[3]) + (y[4] + y[5])) + ((y[8] + y[9]) + (y[10] + y[11])) + (
-            (y[Y_AHAT] + y[Y_AHAT + 1]) + (y[Y_AHAT + 2] + y[Y_AHAT + 3]))
+        # one sum over every state: NaN or infinity anywhere makes it non-finite
+        # (four accumulators, so the additions do not form one long dependency chain)
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        t3 = 0.0
+        for i in range(0, N_Y, 4):
+            t0 += y[i]
+            t1 += y[i + 1]
+            t2 += y[i + 2]
+            t3 += y[i + 3]
+        tot = (t0 + t1) + (t2 + t3)
         if not math.isfinite(tot):
             status = ST_NONFINITE
         elif abs(y[3]) >= max_angle or abs(y[4]) >= max_angle:
@@ -758,6 +767,9 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
     if status != ST_OK and status != ST_STOPPED:
         # finite, documented penalty for a diverged flight: grows the earlier it diverges
         jtot = jtot + P[P_PENALTY] * (2.0 - t_end / t_final)
+    if not math.isfinite(jtot):
+        # terms overflowed (e.g. absurd gains): keep the cost finite and worse than any penalty
+        jtot = 3.0 * P[P_PENALTY]
     S[S_SIVCL] = sivcl
     S[S_SST] = sst
     S[S_SLRS] = slrs

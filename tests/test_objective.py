@@ -1,0 +1,69 @@
+"""The tuning objective: early termination leaves the PSO's decisions unchanged (issue 6)."""
+
+import numpy as np
+import pytest
+
+from adaptquad.kernels import layout as K
+from adaptquad.objective import ScenarioObjective, tuning_spec
+from adaptquad.pso import pso_minimize
+from adaptquad.scenario import load_scenario
+from adaptquad.simulate import simulate
+from adaptquad.tuning import run_tuning
+
+
+def _sc(**kw):
+    over = {"simulation.duration_s": 4.0, "tuning.subregions": 2, "tuning.particles": 6,
+            "tuning.iterations": 8, "tuning.lower": [0.0, 0.0, 0.0],
+            "tuning.upper": [10.0, 10.0, 10.0]}
+    over.update(kw)
+    return load_scenario("sim3").replace(**over)
+
+
+def test_early_stop_same_decisions():
+    sc = _sc()
+    runs = {}
+    for early in (False, True):
+        obj = ScenarioObjective(sc, early_stop=early)
+        runs[early] = pso_minimize(obj, [(0.0, 10.0)] * 3, n_particles=6, max_iter=8, rng=3,
+                                   vectorized=True, thresholds=True)
+    a, b = runs[False], runs[True]
+    # identical positions at every iteration means identical personal/global best decisions
+    assert np.array_equal(a.history_positions, b.history_positions)
+    assert np.array_equal(a.history_best_cost, b.history_best_cost)
+    assert np.array_equal(a.x, b.x) and a.fun == b.fun
+    # early termination really happened (else this test would prove nothing): stopped flights
+    # report a lower bound, so some costs differ, and never below the plain cost
+    diff = b.history_costs != a.history_costs
+    assert diff.sum() > 0
+    assert np.all(b.history_costs[diff] <= a.history_costs[diff])
+
+
+def test_stopped_flight_reports_lower_bound():
+    sc = _sc()
+    obj = ScenarioObjective(sc, early_stop=True)
+    X = np.array([[1.0, 1.0, 1.0], [3.0, 0.5, 2.0]])
+    full = obj.evaluate(X)
+    thr = full.cost * 0.5  # both must stop: their final cost exceeds the threshold
+    part = obj.evaluate(X, thr)
+    assert np.all(part.status_code == K.ST_STOPPED)
+    assert np.all(part.cost >= thr) and np.all(part.cost <= full.cost)
+    assert np.all(part.t_end < sc.simulation.duration_s)
+
+
+def test_objective_matches_recorded_flight():
+    """The tuning path (no recording, x-y off) gives the J of a recorded simulate() run."""
+    sc = _sc()
+    obj = ScenarioObjective(sc, early_stop=False, dt=sc.simulation.dt_s)
+    gains = {"lambda": 0.8193, "gamma1": 0.3193, "k_d": 0.5686}
+    j = obj(np.array([list(gains.values())]))[0]
+    r = simulate(sc, gains=gains)
+    assert j == pytest.approx(r.cost, rel=1e-12)
+
+
+def test_tuning_run_with_objective(tmp_path):
+    sc = _sc(**{"tuning.subregions": 1, "tuning.iterations": 3})
+    res = run_tuning(tuning_spec(sc), ScenarioObjective(sc), out_dir=tmp_path)
+    assert (tmp_path / "result.json").exists()
+    assert res.n_evaluations == 6 * 4
+    assert np.isfinite(res.best_cost)
+    assert all(0.0 <= v <= 10.0 for v in res.best_gains.values())
