@@ -3,9 +3,7 @@
 Runs the same "stable" flights (gains from [0.1, 5]^3, seeded) through ``fly_batch`` with one
 feature of the closed loop switched off at a time (observer, disturbance, x/y integration, rotor
 limits), on one thread (less noise, no load imbalance), median of several repeats, counting the
-flight-steps actually simulated. Also times the experimental kernel copy of
-``bench/experiments/flight_exp.py`` against the real kernel on the same flights and reports the
-largest difference of the summaries.
+flight-steps actually simulated.
 
     python bench/profile_kernel.py [--flights 32] [--duration 5] [--repeats 5] [--threads 1]
 """
@@ -55,7 +53,6 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--no-experiment", action="store_true")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
 
@@ -97,32 +94,6 @@ def main(argv=None) -> int:
             if not a.json:
                 print(f"{name:<40s} {ns:8.1f} ns/flight-step   "
                       f"completed {out['completed_fraction'][name]:.0%}", flush=True)
-        if not a.no_experiment:
-            from experiments import flight_exp
-
-            ns_ref, S_ref = timed(fly_batch, P, dt, ratio, n_steps, a.repeats)
-            t0 = time.perf_counter()
-            run(flight_exp.fly_batch, P[:1], dt, ratio, 10)
-            compile_s = time.perf_counter() - t0
-            ns_exp, S_exp = timed(flight_exp.fly_batch, P, dt, ratio, n_steps, a.repeats)
-            diff = np.abs(S_exp - S_ref)
-            ydiff = diff[:, K.S_Y:K.S_Y + K.N_Y]
-            out["experiment"] = {
-                "idea": flight_exp.IDEA,
-                "ns_per_flight_step_kernel": ns_ref,
-                "ns_per_flight_step_experiment": ns_exp,
-                "speedup": ns_ref / ns_exp,
-                "bit_identical_summaries": bool(np.array_equal(S_exp, S_ref)),
-                "max_abs_final_state_diff": float(np.max(ydiff)),
-                "max_abs_summary_diff": float(np.nanmax(diff)),
-                "compile_s": compile_s,
-            }
-            if not a.json:
-                e = out["experiment"]
-                print(f"\nexperiment: {e['idea']}\n  kernel {ns_ref:.1f} ns/flight-step, "
-                      f"experiment {ns_exp:.1f} ns/flight-step, speed-up {e['speedup']:.2f}x;"
-                      f" bit-identical: {e['bit_identical_summaries']}, max |final state "
-                      f"diff| {e['max_abs_final_state_diff']:.3g}")
     finally:
         numba.set_num_threads(threads)
     if a.json:

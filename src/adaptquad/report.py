@@ -82,6 +82,26 @@ class _Progress:
             self.bar.set_postfix_str(label)
             self.bar.update(n)
 
+    def subregions(self, label: str):
+        """A progress callback (n_done, n_total) for one tuning run, on a second bar."""
+        if self.bar is None:
+            return None
+        from tqdm import tqdm
+
+        state = {}
+
+        def update(n_done: int, n_total: int) -> None:
+            bar = state.get("bar")
+            if bar is None:
+                bar = state["bar"] = tqdm(total=n_total, desc=label, unit="subregion",
+                                          leave=False, position=1)
+            bar.n = n_done
+            bar.refresh()
+            if n_done >= n_total:
+                bar.close()
+
+        return update
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
@@ -125,7 +145,7 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)
     budget = budget or (QUICK_BUDGET if quick else PAPER_BUDGET)
-    bar = _Progress(total=6 + 2 * len(settings), enabled=progress)
+    bar = _Progress(total=7 + 2 * len(settings), enabled=progress)
     started = time.time()
     sections: list[str] = []
     try:
@@ -183,7 +203,8 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
                                 "tuning.particles": budget.particles,
                                 "tuning.iterations": budget.iterations})
             tdir = out / "table2" / f"setting-{idx + 1}"
-            res = tune_scenario(sc, tdir, workers=workers, progress=None, force=False)
+            res = tune_scenario(sc, tdir, workers=workers, force=False,
+                                progress=bar.subregions(f"Table 2 row {idx + 1}"))
             resd = res.to_json_dict()
             bar.step(f"tuning {idx + 1}")
             gains = {k: float(v) for k, v in resd["best_gains"].items()}
@@ -195,7 +216,22 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
                 _fig7(res, figdir, plots)
             rows.append((idx, paper, resd, mb))
             bar.step(f"best flight {idx + 1}")
+        # the normalised index (errata 16): each term divided by a reference value
+        scn = sc3.replace(**{"cost.normalise": True, **normalised_refs(sc3),
+                             "tuning.subregions": budget.subregions,
+                             "tuning.particles": budget.particles,
+                             "tuning.iterations": budget.iterations})
+        ndir = out / "table2" / "normalised"
+        resn = tune_scenario(scn, ndir, workers=workers, force=False,
+                             progress=bar.subregions("normalised index"))
+        resnd = resn.to_json_dict()
+        rn = simulate(scn, gains={k: float(v) for k, v in resnd["best_gains"].items()})
+        mn = _flight(rn, ndir / "best-flight", "reproduce")
+        plots.save_figure(plots.plot_tracking(rn), figdir / "fig8n_sim3_outputs_normalised.png")
+        plots.save_figure(plots.plot_rotors(rn), figdir / "fig9n_sim3_rotors_normalised.png")
+        bar.step("normalised index")
         sections.append(_sim3_section(m3p, m3p_nd, rows, budget))
+        sections.append(_normalised_section(scn, resnd, mn))
         plots.save_figure(plots.plot_tracking(r3p), figdir / "sim3_paper_gains_outputs.png")
         plots.save_figure(plots.plot_rotors(r3p), figdir / "sim3_paper_gains_rotors.png")
         bar.step("figures")
@@ -322,6 +358,39 @@ def _sim3_section(m3p, m3p_nd, rows, budget: Budget) -> str:
               "![particles](figures/fig7bcd_pso_particles.png)", "",
               "![outputs](figures/fig8_sim3_outputs.png)", "",
               "![rotors](figures/fig9_sim3_rotors.png)"]
+    return "\n".join(lines)
+
+
+def normalised_refs(sc) -> dict:
+    """Reference values of the normalised index for a scenario (overrides of cost.*_ref).
+
+    SIVCL: all four rotors a full w_max beyond their limits for the whole flight; SST: all four
+    outputs never settling (4 T); SLRS: four rotors at hover speed for the whole flight.
+    """
+    v = sc.vehicle
+    T = sc.simulation.duration_s
+    return {"cost.sivcl_ref": 4.0 * v.w_max * T, "cost.sst_ref": 4.0 * T,
+            "cost.slrs_ref": 4.0 * v.hover_speed**2 * T}
+
+
+def _normalised_section(scn, resd, m) -> str:
+    c = scn.cost
+    g = resd["best_gains"]
+    lines = ["### Tuning for the normalised index (errata 16)", "",
+             "With the index as printed, SLRS (~3e6) outweighs SST (~16 s) so much that the best "
+             "gains are those that let the vehicle sink with the least thrust (the search box's "
+             "corner at 0). Dividing each term by a reference value "
+             f"(SIVCL by {c.sivcl_ref:.4g} rad, SST by {c.sst_ref:.4g} s, SLRS by "
+             f"{c.slrs_ref:.4g} rad^2/s: the scales of a fully violated limit, of outputs that "
+             "never settle and of hovering for the whole flight) makes the tuner trade them.", "",
+             "| Lambda | Gamma1 | K_D | J (normalised) | SIVCL | SST | SLRS | St (z, phi, "
+             "theta, psi) [s] |", "| --- | --- | --- | --- | --- | --- | --- | --- |",
+             f"| {_fmt(g.get('lambda'))} | {_fmt(g.get('gamma1'))} | {_fmt(g.get('k_d'))} | "
+             f"{_fmt(resd['best_cost'])} | {_fmt(m['cost']['sivcl'])} | {_fmt(m['cost']['sst'])}"
+             f" | {_fmt(m['cost']['slrs'])} | "
+             f"{', '.join(_fmt(m['outputs'][o]['settling_time_s']) for o in OUTPUTS)} |", "",
+             "![outputs](figures/fig8n_sim3_outputs_normalised.png)", "",
+             "![rotors](figures/fig9n_sim3_rotors_normalised.png)"]
     return "\n".join(lines)
 
 

@@ -404,9 +404,12 @@ def observer_estimate(P, y, dhat):
     p = y[9]
     q = y[10]
     r = y[11]
+    block = P[P_OBS_BLOCK] != 0.0
     for i in range(4):
         tot = 0.0
-        for j in range(8):
+        j0 = 2 * i if block else 0
+        j1 = 2 * i + 2 if block else 8
+        for j in range(j0, j1):
             c = P[P_C + 8 * i + j]
             if c != 0.0:
                 chi_hat = (y[Y_KAPPA + j] + P[P_LV + 4 * j] * vz + P[P_LV + 4 * j + 1] * p
@@ -602,8 +605,15 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
                     wmin_cmd = wc
                 if limits_on:
                     # clip the squared speed: no square root needed for the thrust
-                    w2a[i] = min(max(w2[i], wmin2), wmax2)
-                    w_app[i] = math.sqrt(w2a[i])
+                    if w2[i] > wmax2:
+                        w2a[i] = wmax2
+                        w_app[i] = wmax
+                    elif w2[i] < wmin2:
+                        w2a[i] = wmin2
+                        w_app[i] = wmin
+                    else:
+                        w2a[i] = w2[i]
+                        w_app[i] = wc
                 else:
                     w2a[i] = w2[i]
                     w_app[i] = wc
@@ -655,7 +665,8 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
                 row[R_SAT] = 1.0 if sat else 0.0
                 n_rec += 1
             n_samples += 1
-            if check_stop:
+            if check_stop and (n_samples & 15) == 0:
+                # every 16th sample: stopping a little later changes no PSO decision
                 for i in range(4):
                     settle[i] = max(last_exc[i], 0.0)
                 lb = cost_total(P, ivcl, lrc, settle)[3]
