@@ -145,3 +145,21 @@ def test_nonfinite_observer_state_is_detected():
     r = simulate(sc)
     assert r.status == "diverged"
     assert r.status_message.startswith("non-finite state at t = ")
+
+
+def test_adaptation_disabled_is_pd_with_gravity_compensation():
+    """adaptation.enabled = false: estimates stay at their initial values; with exact ones the
+    vehicle still settles (PD on s plus gravity compensation through the allocation inverse)."""
+    sc = load_scenario("hover").replace(**{"adaptation.enabled": False,
+                                          "estimates.factor": [1.2, 1.0, 1.0, 1.0]})
+    r = simulate(sc)
+    assert r.status == "ok"
+    assert np.all(r.estimates == r.estimates[0])
+    assert r.estimates[0, 0] == pytest.approx(1.2 * sc.vehicle.m)
+    # with the mass over-estimated by 20 %, a PD without integral action keeps an offset
+    e = r.errors[-1]
+    assert abs(e[1]) < 1e-6  # roll settles
+    # altitude offset of a PD without integral action: 0.2 m g / (K_D Lambda) = 0.637 m
+    # (10 s is ~20 time constants of the altitude loop: measured within 4e-5 relative)
+    kd, lam = sc.gains.k_d[0], sc.gains.lambda_[0]
+    assert e[0] == pytest.approx(0.2 * sc.vehicle.m * sc.vehicle.g / (kd * lam), rel=1e-3)

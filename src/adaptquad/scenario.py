@@ -372,14 +372,18 @@ class Adaptation:
 
     freeze: a_hat and D_hat held while a rotor command is outside the limits;
     projection: a_hat kept in [projection_lo, projection_hi] * a_hat(0) (no motion outwards);
-    both: the two together.
+    both: the two together. ``enabled = false`` holds a_hat and D_hat at their initial values:
+    the controller is then a PD on s with gravity and Coriolis compensation from the nominal
+    model (the stand-in baseline controller).
     """
 
+    enabled: bool = True
     antiwindup: str = "none"
     projection_lo: float = 0.2
     projection_hi: float = 5.0
 
     def __post_init__(self):
+        _bool("adaptation.enabled", self.enabled)
         _choice("adaptation.antiwindup", self.antiwindup, tuple(ANTIWINDUP))
         lo = check_positive("adaptation.projection_lo", self.projection_lo)
         hi = check_finite("adaptation.projection_hi", self.projection_hi)

@@ -48,6 +48,7 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_GAMMA1:K.P_GAMMA1 + 4] = g.gamma1
     P[K.P_KD:K.P_KD + 4] = g.k_d
     P[K.P_GAMMA2:K.P_GAMMA2 + 4] = g.gamma2
+    P[K.P_ADAPT_ON] = 1.0 if sc.adaptation.enabled else 0.0
     P[K.P_AW_MODE] = ANTIWINDUP[sc.adaptation.antiwindup]
     P[K.P_PROJ_LO:K.P_PROJ_LO + 4] = sc.adaptation.projection_lo * ahat0
     P[K.P_PROJ_HI:K.P_PROJ_HI + 4] = sc.adaptation.projection_hi * ahat0

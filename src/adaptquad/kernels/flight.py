@@ -27,6 +27,7 @@ from .layout import (
     N_R,
     N_S,
     N_Y,
+    P_ADAPT_ON,
     P_AHAT0,
     P_ALV,
     P_AMLC,
@@ -136,12 +137,15 @@ from .layout import (
 # fastmath without 'nnan'/'ninf', so that divergence checks on NaN and infinity stay valid.
 FASTMATH = {"nsz", "arcp", "contract", "afn"}
 _JIT = {"cache": True, "fastmath": FASTMATH, "error_model": "numpy"}
+# the helpers are inlined into ``fly`` at numba-IR level, so no array structs are passed and no
+# reference counts are touched in the integration loop
+_INL = {**_JIT, "inline": "always"}
 
 
 # ------------------------------------------------------------------------------------------------
 # Rotor allocation (eq. 5)
 # ------------------------------------------------------------------------------------------------
-@njit(**_JIT)
+@njit(**_INL)
 def allocation_inverse(u1, u2, u3, u4, b, d, arm, w2):
     """Squared rotor speeds for [u1..u4] by the inverse of eq. 5 (may be negative)."""
     t = 0.25 / b * u1
@@ -153,7 +157,7 @@ def allocation_inverse(u1, u2, u3, u4, b, d, arm, w2):
     w2[3] = t + r * u2 + y
 
 
-@njit(**_JIT)
+@njit(**_INL)
 def allocation(w2, b, d, arm, u):
     """[u1..u4] from squared rotor speeds (eq. 5)."""
     u[0] = b * (w2[0] + w2[1] + w2[2] + w2[3])
@@ -162,7 +166,7 @@ def allocation(w2, b, d, arm, u):
     u[3] = d * (-w2[0] + w2[1] - w2[2] + w2[3])
 
 
-@njit(**_JIT)
+@njit(**_INL)
 def signed_sqrt(x):
     """sign(x) sqrt(|x|): the commanded rotor speed of a (possibly negative) squared speed."""
     return math.sqrt(x) if x >= 0.0 else -math.sqrt(-x)
@@ -171,7 +175,7 @@ def signed_sqrt(x):
 # ------------------------------------------------------------------------------------------------
 # The adaptive controller (eqs. 14, 20, 21, 23, 24 with errata 1-3, 15)
 # ------------------------------------------------------------------------------------------------
-@njit(**_JIT)
+@njit(**_INL)
 def control_law(P, y, g, jr_omega, s, qr1, qr2, v):
     """v = Y a_hat + C_gyro q_r_dot - D_hat - K_D s (eq. 21, virtual altitude input v1)."""
     p = y[9]
@@ -196,7 +200,7 @@ def control_law(P, y, g, jr_omega, s, qr1, qr2, v):
     v[3] = ya3 - y[Y_DHAT + 3] - P[P_KD + 3] * s[3]
 
 
-@njit(**_JIT)
+@njit(**_INL)
 def model_params(P, y, a_true, mode, out):
     """Parameters of a model: 0 nominal, 1 the live estimate a_hat, 2 the true values."""
     if mode == 1.0:
@@ -213,7 +217,7 @@ def model_params(P, y, a_true, mode, out):
 # ------------------------------------------------------------------------------------------------
 # Closed-loop derivative (plant eq. 6 + adaptation + observer)
 # ------------------------------------------------------------------------------------------------
-@njit(**_JIT)
+@njit(**_INL)
 def tracking_terms(P, t, y, ws):
     """Reference and error terms at time t into ws (no temporaries).
 
@@ -243,7 +247,7 @@ def tracking_terms(P, t, y, ws):
         ws[16 + i] = qd1
 
 
-@njit(**_JIT)
+@njit(**_INL)
 def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist, frozen, ws):
     """dy/dt of the RK4 state at time t with held inputs.
 
@@ -393,7 +397,7 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist, frozen, ws):
             dy[Y_KAPPA + i] = 0.0
 
 
-@njit(**_JIT)
+@njit(**_INL)
 def observer_estimate(P, y, dhat):
     """d_hat = C chi_hat with chi_hat = kappa + zeta(x) (eq. 47)."""
     for i in range(4):
@@ -418,7 +422,7 @@ def observer_estimate(P, y, dhat):
         dhat[i] = tot
 
 
-@njit(**_JIT)
+@njit(**_INL)
 def disturbance(P, chi, cmat_offset, window, out):
     """out = window * M chi for the 4x8 matrix M stored at ``cmat_offset``."""
     block = P[P_OBS_BLOCK] != 0.0
@@ -435,7 +439,7 @@ def disturbance(P, chi, cmat_offset, window, out):
         out[i] = tot
 
 
-@njit(**_JIT)
+@njit(**_INL)
 def cost_total(P, ivcl, lrc, settle):
     """Weighted terms of eq. 31: returns (SIVCL, SST, SLRS, J), each divided by its norm."""
     sivcl = 0.0
@@ -504,6 +508,7 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
     wmax2 = wmax * wmax
     limits_on = P[P_LIMITS_ON] != 0.0
     aw_mode = P[P_AW_MODE]
+    adapt_on = P[P_ADAPT_ON] != 0.0
     freeze_mode = aw_mode == 1.0 or aw_mode == 3.0
     proj_mode = aw_mode == 2.0 or aw_mode == 3.0
     dist_on = P[P_DIST_ON] != 0.0
@@ -540,7 +545,7 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
     t_end = t_final
     jr_omega = 0.0
     sat = False
-    frozen = False
+    frozen = not adapt_on
     n_samples = 0
     n_rec = 0
     t_sat = 0.0
@@ -625,7 +630,7 @@ def fly(P, dt, ratio, n_steps, record_every, S, R):
                 for i in range(4):
                     u_app[i] = u_cmd[i]
             jr_omega = jr * (-w_app[0] + w_app[1] - w_app[2] + w_app[3])  # errata 4
-            frozen = freeze_mode and sat and limits_on
+            frozen = (not adapt_on) or (freeze_mode and sat and limits_on)
             # tracking-error statistics and settling (last time |e_i| > tol_i)
             for i in range(4):
                 e = y[2 + i] - qd[i]

@@ -61,6 +61,7 @@ P_LAMBDA = _p.take(4)
 P_GAMMA1 = _p.take(4)
 P_KD = _p.take(4)
 P_GAMMA2 = _p.take(4)
+P_ADAPT_ON = _p.take()  # 0: a_hat, D_hat held at their initial values (PD + gravity compensation)
 # anti-windup: 0 none, 1 freeze while saturated, 2 projection, 3 both
 P_AW_MODE = _p.take()
 P_PROJ_LO = _p.take(4)
