@@ -77,6 +77,12 @@ def main() -> None:
                           "tuning.upper": [10.0, 10.0, 10.0]})
     result["tuning k=2, 8 particles, 20 iterations, box [0,10]^3"] = tuning_study(
         small, (0.5e-3, 1e-3, 2e-3, 2.5e-3))
+    from adaptquad.report import normalised_refs
+
+    norm = sc.replace(**{"cost.normalise": True, **normalised_refs(sc), "tuning.subregions": 2,
+                         "tuning.particles": 8, "tuning.iterations": 30})
+    result["tuning normalised index, k=2, 8 particles, 30 iterations, box [0,500]^3"] = (
+        tuning_study(norm, (0.5e-3, 1e-3, 2e-3)))
     text = json.dumps(result, indent=1)
     print(text)
     if args.json:

@@ -67,3 +67,20 @@ def test_tuning_run_with_objective(tmp_path):
     assert res.n_evaluations == 6 * 4
     assert np.isfinite(res.best_cost)
     assert all(0.0 <= v <= 10.0 for v in res.best_gains.values())
+
+
+def test_real_objective_identical_across_executors(tmp_path):
+    """The closed-loop objective gives bit-identical tuning results in process and in a pool of
+    two worker processes (each with its own numba threads)."""
+    from adaptquad.parallel import ProcessExecutor, SerialExecutor
+
+    sc = _sc(**{"simulation.duration_s": 2.0, "tuning.particles": 4, "tuning.iterations": 2,
+                "tuning.chunk_size": 2})
+    spec = tuning_spec(sc)
+    with SerialExecutor() as ex:
+        a = run_tuning(spec, ScenarioObjective(sc), executor=ex)
+    with ProcessExecutor(2) as ex:
+        b = run_tuning(spec, ScenarioObjective(sc), executor=ex)
+    assert a.to_json_dict() == b.to_json_dict()
+    for sa, sb in zip(a.subregions, b.subregions, strict=True):
+        assert np.array_equal(sa.pso.history_costs, sb.pso.history_costs)

@@ -214,7 +214,7 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
                 plots.save_figure(plots.plot_tracking(rb), figdir / "fig8_sim3_outputs.png")
                 plots.save_figure(plots.plot_rotors(rb), figdir / "fig9_sim3_rotors.png")
                 _fig7(res, figdir, plots)
-            rows.append((idx, paper, resd, mb))
+            rows.append((idx, paper, resd, mb, _landmarks(sc, paper)))
             bar.step(f"best flight {idx + 1}")
         # the normalised index (errata 16): each term divided by a reference value
         scn = sc3.replace(**{"cost.normalise": True, **normalised_refs(sc3),
@@ -231,7 +231,7 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
         plots.save_figure(plots.plot_rotors(rn), figdir / "fig9n_sim3_rotors_normalised.png")
         bar.step("normalised index")
         sections.append(_sim3_section(m3p, m3p_nd, rows, budget))
-        sections.append(_normalised_section(scn, resnd, mn))
+        sections.append(_normalised_section(scn, resnd, mn, _landmarks(scn, None)))
         plots.save_figure(plots.plot_tracking(r3p), figdir / "sim3_paper_gains_outputs.png")
         plots.save_figure(plots.plot_rotors(r3p), figdir / "sim3_paper_gains_rotors.png")
         bar.step("figures")
@@ -339,7 +339,7 @@ def _sim3_section(m3p, m3p_nd, rows, budget: Budget) -> str:
               "| weights (a, b, c) | | Lambda | Gamma1 | K_D | best cost | LRC_1..4 | SIVCL | "
               "St (z, phi, theta, psi) [s] |",
               "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for _idx, paper, resd, mb in rows:
+    for _idx, paper, resd, mb, _lm in rows:
         w = paper["weights"]
         g = resd["best_gains"]
         lines.append(f"| {w} | paper | {_fmt(paper['lambda'])} | {_fmt(paper['gamma1'])} | "
@@ -352,6 +352,14 @@ def _sim3_section(m3p, m3p_nd, rows, budget: Budget) -> str:
                      f"{', '.join(_fmt(x) for x in mb['rotors']['integral_w2'])} | "
                      f"{_fmt(mb['cost']['sivcl'])} | "
                      f"{', '.join(_fmt(mb['outputs'][o]['settling_time_s']) for o in OUTPUTS)} |")
+    lines += ["", "The same J evaluated at landmarks (our model, 1 ms), beside the tuned best: "
+              "the paper's own gains for the setting, and the corner (0, 0, 0) of the box where "
+              "nothing is controlled and the vehicle sinks (errata 16):", "",
+              "| weights (a, b, c) | tuned best | at the paper's gains | at (0, 0, 0) |",
+              "| --- | --- | --- | --- |"]
+    for _idx, paper, resd, _mb, lm in rows:
+        lines.append(f"| {paper['weights']} | {_fmt(resd['best_cost'])} | {_fmt(lm[0])} | "
+                     f"{_fmt(lm[1])} |")
     lines += ["", "Differences from the paper are discussed in docs/paper-deviations.md "
               "(Table 2 is only partly self-consistent: errata 10, 16, 17).", "",
               "![pso](figures/fig7a_pso_best_cost.png)", "",
@@ -359,6 +367,19 @@ def _sim3_section(m3p, m3p_nd, rows, budget: Budget) -> str:
               "![outputs](figures/fig8_sim3_outputs.png)", "",
               "![rotors](figures/fig9_sim3_rotors.png)"]
     return "\n".join(lines)
+
+
+def _landmarks(sc, paper: dict | None) -> tuple[float, float]:
+    """J at the paper's gains (if given) and at the corner (0, 0, 0), with sc's index."""
+    from .objective import ScenarioObjective
+
+    obj = ScenarioObjective(sc, dt=sc.simulation.dt_s, early_stop=False)
+    g = [paper["lambda"], paper["gamma1"], paper["k_d"]] if paper else PAPER_ROW1
+    j = obj(np.array([g, [0.0, 0.0, 0.0]]))
+    return float(j[0]), float(j[1])
+
+
+PAPER_ROW1 = [0.8193, 0.3193, 0.5686]
 
 
 def normalised_refs(sc) -> dict:
@@ -373,7 +394,7 @@ def normalised_refs(sc) -> dict:
             "cost.slrs_ref": 4.0 * v.hover_speed**2 * T}
 
 
-def _normalised_section(scn, resd, m) -> str:
+def _normalised_section(scn, resd, m, lm) -> str:
     c = scn.cost
     g = resd["best_gains"]
     lines = ["### Tuning for the normalised index (errata 16)", "",
@@ -382,7 +403,9 @@ def _normalised_section(scn, resd, m) -> str:
              "corner at 0). Dividing each term by a reference value "
              f"(SIVCL by {c.sivcl_ref:.4g} rad, SST by {c.sst_ref:.4g} s, SLRS by "
              f"{c.slrs_ref:.4g} rad^2/s: the scales of a fully violated limit, of outputs that "
-             "never settle and of hovering for the whole flight) makes the tuner trade them.", "",
+             "never settle and of hovering for the whole flight) puts them on comparable "
+             "scales. What the tuner found with this budget, and the same index at the paper's "
+             f"row-1 gains ({_fmt(lm[0])}) and at (0, 0, 0) ({_fmt(lm[1])}):", "",
              "| Lambda | Gamma1 | K_D | J (normalised) | SIVCL | SST | SLRS | St (z, phi, "
              "theta, psi) [s] |", "| --- | --- | --- | --- | --- | --- | --- | --- |",
              f"| {_fmt(g.get('lambda'))} | {_fmt(g.get('gamma1'))} | {_fmt(g.get('k_d'))} | "
