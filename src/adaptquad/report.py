@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ResultExistsError
+from .fileio import write_atomic
 from .scenario import OUTPUTS, load_scenario
 
 # Table 2 of the paper, as printed (the 4th line of row 1 is missing in the paper; row 2's
@@ -238,9 +239,7 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
     finally:
         bar.close()
     text = _report_text(sections, budget, time.time() - started)
-    tmp = report_path.with_suffix(".tmp")
-    tmp.write_text(text)
-    tmp.replace(report_path)
+    write_atomic(report_path, lambda fh: fh.write(text))
     return report_path
 
 

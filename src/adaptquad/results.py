@@ -31,7 +31,6 @@ import os
 import platform
 import socket
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -40,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ResultExistsError
+from .fileio import write_atomic
 
 __all__ = ["RESULT_FILES", "write_flight", "has_results", "check_out_dir", "provenance",
            "trajectory_columns", "write_json", "write_text", "now_iso"]
@@ -82,35 +82,9 @@ def trajectory_columns() -> list[tuple[str, str, int]]:
     return cols
 
 
-# ------------------------------------------------------------------------------ atomic writes
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _atomic(path: Path, write: Callable[[Any], None], mode: str = "w") -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600
-        kw = {"encoding": "utf-8", "newline": ""} if "b" not in mode else {}
-        with os.fdopen(fd, mode, **kw) as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
 def write_text(path: Path, text: str) -> None:
     """Write text atomically."""
-    _atomic(Path(path), lambda fh: fh.write(text))
+    write_atomic(Path(path), lambda fh: fh.write(text))
 
 
 def _json_safe(obj: Any) -> Any:
@@ -229,13 +203,13 @@ def _write_csv(path: Path, result) -> None:
         fh.write(header + "\n")
         np.savetxt(fh, table, delimiter=",", fmt="%.10g")
 
-    _atomic(path, write)
+    write_atomic(path, write)
 
 
 def _write_npz(path: Path, result) -> None:
     arrays = {n: np.asarray(getattr(result, n)) for n in _NPZ_FIELDS if hasattr(result, n)}
     arrays["control_period_s"] = np.asarray(getattr(result, "control_period_s", np.nan))
-    _atomic(path, lambda fh: np.savez_compressed(fh, **arrays), mode="wb")
+    write_atomic(path, lambda fh: np.savez_compressed(fh, **arrays), mode="wb")
 
 
 def _write_figures(result, out_dir: Path) -> tuple[list[str], str | None]:
@@ -247,7 +221,7 @@ def _write_figures(result, out_dir: Path) -> tuple[list[str], str | None]:
     names = []
     for name, fig in make(result).items():
         fname = f"{name}.png"
-        _atomic(out_dir / fname, lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=120),
+        write_atomic(out_dir / fname, lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=120),
                 mode="wb")
         if "matplotlib.pyplot" in sys.modules:  # free figures made with pyplot
             sys.modules["matplotlib.pyplot"].close(fig)

@@ -44,7 +44,6 @@ import json
 import math
 import os
 import shutil
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -53,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError, ResultExistsError
+from .fileio import write_atomic
 from .parallel import Executor, SerialExecutor
 from .pso import ParticleSwarm, PSOResult, _check_int, _check_real, check_box
 
@@ -90,26 +90,9 @@ def json_float(v: Any) -> float:
     return float(v)  # float("inf"), float("nan") accept the strings
 
 
-def _write_atomic(path: Path, write: Callable[[Any], None], mode: str = "w") -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, mode) as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 def _write_json(path: Path, obj: Any) -> None:
     text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
-    _write_atomic(path, lambda fh: fh.write(text))
+    write_atomic(path, lambda fh: fh.write(text))
 
 
 # --------------------------------------------------------------------------- spec
@@ -407,7 +390,7 @@ def _save_subregion(out_dir: Path, r: SubregionResult) -> None:
     def write_npz(fh: Any) -> None:
         np.savez(fh, positions=r.pso.history_positions, costs=r.pso.history_costs)
 
-    _write_atomic(npath, write_npz, mode="wb")
+    write_atomic(npath, write_npz, mode="wb")
     _write_json(jpath, r.to_json_dict())  # last: marks the subregion finished
 
 
