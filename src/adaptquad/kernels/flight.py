@@ -134,8 +134,12 @@ from .layout import (
     Y_KAPPA,
 )
 
-# fastmath without 'nnan'/'ninf', so that divergence checks on NaN and infinity stay valid.
-FASTMATH = {"nsz", "arcp", "contract", "afn"}
+# Strict IEEE arithmetic (no fastmath): with fastmath (even a subset without 'nnan'/'ninf') LLVM's
+# FMA contraction and reciprocal rewrites depend on where a function is inlined, so the same flight
+# gave results differing in the last bits between a process that compiled the kernel fresh and one
+# that loaded it from the cache (tests/test_objective.py::test_real_objective_identical_across_
+# executors, cold cache). Bit-for-bit reproducibility across processes comes first.
+FASTMATH = False
 _JIT = {"cache": True, "fastmath": FASTMATH, "error_model": "numpy"}
 # the helpers are inlined into ``fly`` at numba-IR level, so no array structs are passed and no
 # reference counts are touched in the integration loop
