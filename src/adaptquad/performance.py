@@ -5,7 +5,7 @@ it offline from the recorded trajectory of a :class:`~adaptquad.simulate.SimResu
 rules, so the two can be checked against each other (they agree to rounding when every control
 sample is recorded, ``simulation.record_every = 1``), and it collects JSON-serialisable metrics.
 
-Rules (as in ``kernels/flight.py::fly``):
+Rules (as in the kernel, ``kernels/flight.py``):
 
 * IVCL_i (eqs. 26-28): left Riemann sum over control samples of |w_cmd,i - w_lim| wherever the
   commanded speed lies outside [w_min, w_max], times the control period T_c. The commanded
