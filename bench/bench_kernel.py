@@ -14,7 +14,7 @@ from adaptquad.bench import format_report, run_bench
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Benchmark the closed-loop kernel (sim3).")
-    ap.add_argument("--flights", type=int, default=256, help="flights per batch (256)")
+    ap.add_argument("--flights", type=int, default=512, help="flights per batch (512)")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--baseline-flights", type=int, default=3)

@@ -362,12 +362,14 @@ def _gains_of(P_row: np.ndarray):
             P_row[K.P_KD:K.P_KD + 4], P_row[K.P_GAMMA2:K.P_GAMMA2 + 4])
 
 
-def run_bench(n_flights: int = 256, as_json: bool = False, seed: int = 0,
+def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
               baseline_flights: int = 3, duration_s: float | None = None,
               repeats: int = 5, n_flights_1thread: int | None = 64,
               agreement_duration_s: float = 2.0, verbose: bool = False) -> dict:
     """Run the benchmark; returns a dict (see the module docstring and ``format_report``).
 
+    ``n_flights`` 512 by default: 64 blocks of 8 flights, enough per thread that the two threads
+    finish together (with 256, 1.77x scaling was measured against 1.89x with 512).
     ``duration_s`` None: the scenario's 15 s. ``n_flights_1thread``: flights of the one-thread
     run (a throughput per flight-step does not depend on the batch size on one thread; None:
     ``n_flights``). ``agreement_duration_s``: the span of the tight piecewise reference check.
