@@ -661,6 +661,20 @@ def _rotor(w2, wmin, wmax, wmin2, wmax2, tc, limits_on, ivcl, lrc, intw, wmaxc, 
 
 
 @njit(**_INL)
+def _rotor_lane(B, ln, i, w2, wmin, wmax, wmin2, wmax2, tc, limits_on, wmaxc, wminc):
+    """:func:`_rotor` for rotor ``i`` of lane ``ln``, its integrals read from and kept in B."""
+    oiv = (_RIVCL + i) * W + ln
+    olr = (_RLRC + i) * W + ln
+    oiw = (_RINTW + i) * W + ln
+    wc, w2a, wa, sat, ivcl, lrc, intw, wmaxc, wminc = _rotor(
+        w2, wmin, wmax, wmin2, wmax2, tc, limits_on, B[oiv], B[olr], B[oiw], wmaxc, wminc)
+    B[oiv] = ivcl
+    B[olr] = lrc
+    B[oiw] = intw
+    return wc, w2a, wa, sat, wmaxc, wminc
+
+
+@njit(**_INL)
 def _err_ch(yq, qd, tol, t, tc, sse, maxabs, lexc):
     e = yq - qd
     ae = abs(e)
@@ -1050,40 +1064,16 @@ def _ctrl_lane(B, ln, t, tc, dense):
     cc = B[_RCPHI * W + ln] * B[_RCTH * W + ln]
     u0 = v0 / cc  # u1 = v1 / (cos phi cos theta) (errata 2)
     w20, w21, w22, w23 = _alloc_inv_core(u0, v1, v2, v3, b, dcoef, arm)
-    ivcl = B[_RIVCL * W + ln]
-    lrc = B[_RLRC * W + ln]
-    intw = B[_RINTW * W + ln]
     wmaxc = B[_RWMAXC * W + ln]
     wminc = B[_RWMINC * W + ln]
-    wc0, w2a0, wa0, sat0, ivcl, lrc, intw, wmaxc, wminc = _rotor(
-        w20, wmin, wmax, wmin2, wmax2, tc, limits_on, ivcl, lrc, intw, wmaxc, wminc)
-    B[_RIVCL * W + ln] = ivcl
-    B[_RLRC * W + ln] = lrc
-    B[_RINTW * W + ln] = intw
-    ivcl = B[(_RIVCL + 1) * W + ln]
-    lrc = B[(_RLRC + 1) * W + ln]
-    intw = B[(_RINTW + 1) * W + ln]
-    wc1, w2a1, wa1, sat1, ivcl, lrc, intw, wmaxc, wminc = _rotor(
-        w21, wmin, wmax, wmin2, wmax2, tc, limits_on, ivcl, lrc, intw, wmaxc, wminc)
-    B[(_RIVCL + 1) * W + ln] = ivcl
-    B[(_RLRC + 1) * W + ln] = lrc
-    B[(_RINTW + 1) * W + ln] = intw
-    ivcl = B[(_RIVCL + 2) * W + ln]
-    lrc = B[(_RLRC + 2) * W + ln]
-    intw = B[(_RINTW + 2) * W + ln]
-    wc2, w2a2, wa2, sat2, ivcl, lrc, intw, wmaxc, wminc = _rotor(
-        w22, wmin, wmax, wmin2, wmax2, tc, limits_on, ivcl, lrc, intw, wmaxc, wminc)
-    B[(_RIVCL + 2) * W + ln] = ivcl
-    B[(_RLRC + 2) * W + ln] = lrc
-    B[(_RINTW + 2) * W + ln] = intw
-    ivcl = B[(_RIVCL + 3) * W + ln]
-    lrc = B[(_RLRC + 3) * W + ln]
-    intw = B[(_RINTW + 3) * W + ln]
-    wc3, w2a3, wa3, sat3, ivcl, lrc, intw, wmaxc, wminc = _rotor(
-        w23, wmin, wmax, wmin2, wmax2, tc, limits_on, ivcl, lrc, intw, wmaxc, wminc)
-    B[(_RIVCL + 3) * W + ln] = ivcl
-    B[(_RLRC + 3) * W + ln] = lrc
-    B[(_RINTW + 3) * W + ln] = intw
+    wc0, w2a0, wa0, sat0, wmaxc, wminc = _rotor_lane(
+        B, ln, 0, w20, wmin, wmax, wmin2, wmax2, tc, limits_on, wmaxc, wminc)
+    wc1, w2a1, wa1, sat1, wmaxc, wminc = _rotor_lane(
+        B, ln, 1, w21, wmin, wmax, wmin2, wmax2, tc, limits_on, wmaxc, wminc)
+    wc2, w2a2, wa2, sat2, wmaxc, wminc = _rotor_lane(
+        B, ln, 2, w22, wmin, wmax, wmin2, wmax2, tc, limits_on, wmaxc, wminc)
+    wc3, w2a3, wa3, sat3, wmaxc, wminc = _rotor_lane(
+        B, ln, 3, w23, wmin, wmax, wmin2, wmax2, tc, limits_on, wmaxc, wminc)
     B[_RWMAXC * W + ln] = wmaxc
     B[_RWMINC * W + ln] = wminc
     sat = sat0 | sat1 | sat2 | sat3
