@@ -43,6 +43,13 @@ def _single(ax, fig: Figure | None, figsize=(6.0, 5.0)):
     return fig, fig.add_subplot(1, 1, 1)
 
 
+def _time_axis(ax, ylabel: str) -> None:
+    """A time-series panel: t [s] on x, ``ylabel`` on y, light grid."""
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+
+
 def _title(fig: Figure, result, what: str) -> None:
     sc = result.scenario
     extra = "" if result.status == "ok" else f" [{result.status_message}]"
@@ -57,9 +64,7 @@ def plot_tracking(result, fig: Figure | None = None) -> Figure:
     for i, ax in enumerate(axes):
         ax.plot(result.t, qd[:, i], "k--", lw=1.2, label="reference")
         ax.plot(result.t, q[:, i], "C0", lw=1.2, label="actual")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(_OUT_LABELS[i])
-        ax.grid(True, alpha=0.3)
+        _time_axis(ax, _OUT_LABELS[i])
     axes[0].legend(loc="best")
     _title(fig, result, "Tracking")
     return fig
@@ -82,9 +87,7 @@ def plot_estimates(result, *more_results, labels=None, fig: Figure | None = None
         ax.plot(result.t, result.true_params[:, i], "k--", lw=1.5, label="true")
         for j, (r, lab) in enumerate(zip(results, labels, strict=True)):
             ax.plot(r.t, r.estimates[:, i], color=f"C{j}", lw=1.2, label=lab)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(_PARAM_LABELS[i])
-        ax.grid(True, alpha=0.3)
+        _time_axis(ax, _PARAM_LABELS[i])
     axes[0].legend(loc="best", fontsize="small")
     _title(fig, result, "Parameter estimates")
     return fig
@@ -97,9 +100,7 @@ def plot_disturbance(result, fig: Figure | None = None) -> Figure:
         ax.plot(result.t, result.disturbance[:, i], "k", lw=1.2, label="d")
         ax.plot(result.t, result.disturbance_estimate[:, i], "C1--", lw=1.2,
                 label=r"$\hat d$")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(_DIST_LABELS[i])
-        ax.grid(True, alpha=0.3)
+        _time_axis(ax, _DIST_LABELS[i])
     axes[0].legend(loc="best")
     _title(fig, result, "Disturbance and observer estimate")
     return fig
@@ -116,9 +117,7 @@ def plot_hover_comparison(result_on, result_off, fig: Figure | None = None,
                 label=labels[1])
         ax.plot(result_on.t, result_on.outputs[:, i] * _OUT_SCALE[i], "C0", lw=1.2,
                 label=labels[0])
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(_OUT_LABELS[i])
-        ax.grid(True, alpha=0.3)
+        _time_axis(ax, _OUT_LABELS[i])
     axes[0].legend(loc="best")
     _title(fig, result_on, "Hover with and without observer")
     return fig
@@ -152,9 +151,7 @@ def plot_rotors(result, fig: Figure | None = None) -> Figure:
         ax.plot(result.t, result.w_app[:, i], "C1--", lw=1.2, label="applied")
         ax.axhline(v.w_max, color="r", lw=1.0, ls=":", label=r"$\omega_{max}$")
         ax.axhline(v.w_min, color="m", lw=1.0, ls=":", label=r"$\omega_{min}$")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(rf"$\omega_{i + 1}$ [rad/s]")
-        ax.grid(True, alpha=0.3)
+        _time_axis(ax, rf"$\omega_{i + 1}$ [rad/s]")
     axes[0].legend(loc="best", fontsize="small")
     lim = "applied" if result.scenario.rotors.limits else "not applied"
     _title(fig, result, f"Rotor speeds (limits {lim})")
