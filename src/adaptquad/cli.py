@@ -1,4 +1,5 @@
-"""Command-line interface: ``adaptquad scenarios | simulate | tune | reproduce | bench``.
+"""Command-line interface: ``adaptquad scenarios | simulate | montecarlo | tune | reproduce |
+bench``.
 
 :func:`main` takes the argument list and returns the exit status (0 success, 2 bad input or an
 existing result folder, 1 other errors, 130 interrupted); it never raises for user errors.
@@ -77,7 +78,7 @@ def _load(source: str, sets: dict[str, Any]):
     return apply_overrides(load_scenario(source), sets)
 
 
-def _progress_bar(con: _Console, desc: str, total: int | None = None
+def _progress_bar(con: _Console, desc: str, total: int | None = None, unit: str = "subregion"
                   ) -> tuple[Callable[[int, int], None] | None, Callable[[], None]]:
     """A ``progress(n_done, n_total)`` callable driving a tqdm bar (with time left), and its
     closer; ``(None, no-op)`` when bars are off."""
@@ -88,7 +89,7 @@ def _progress_bar(con: _Console, desc: str, total: int | None = None
     state: dict[str, Any] = {}
 
     def make(n: int | None):
-        return tqdm(total=n, desc=desc, unit="subregion", file=sys.stderr, dynamic_ncols=True)
+        return tqdm(total=n, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True)
 
     if total is not None:
         state["bar"] = make(total)
@@ -156,16 +157,68 @@ def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
             flights.append((name, dataclasses.replace(vsc, variants=())))
     elif args.variant:
         raise ConfigError("--variant", args.variant[0], f"{sc.name} has no variants")
-    out = Path(args.out) if args.out else Path("adaptquad-out") / sc.name
+    if args.seed is not None and args.sample is None:
+        raise ConfigError("--seed", args.seed, "is the seed of --sample; give --sample K too")
+    if args.sample is not None:
+        from .uncertainty import MAX_SAMPLES
+
+        if not 0 <= args.sample < MAX_SAMPLES:
+            raise ConfigError("--sample", args.sample, f"must be an integer in [0, "
+                              f"{MAX_SAMPLES})")
+        if args.seed is not None and args.seed < 0:
+            raise ConfigError("--seed", args.seed, "must be an integer >= 0")
+        if not sc.uncertainty.active:
+            raise ConfigError("--sample", args.sample,
+                              f"{sc.name} has no [uncertainty] section to draw samples from")
+    default = sc.name if args.sample is None else f"{sc.name}-sample{args.sample}"
+    out = Path(args.out) if args.out else Path("adaptquad-out") / default
     check_out_dir(out, args.force)
     command = [PROG, *argv]
     for name, fsc in flights:
         folder = out if name is None else out / name
         started = now_iso()
-        result = simulate(fsc)
+        result = simulate(fsc, sample=args.sample, seed=args.seed)
         write_flight(result, folder, command=command, force=args.force, started=started,
                      warn=con.warn)
         con.out(_flight_line(sc.name if name is None else f"{sc.name}/{name}", result, folder))
+    return 0
+
+
+def _cmd_montecarlo(args, con: _Console, argv: list[str]) -> int:
+    from .montecarlo import check_study_args, load_gain_set, run_study, write_study
+    from .results import check_out_dir, now_iso
+
+    sc = _load(args.scenario, parse_sets(args.set))
+    seed = sc.uncertainty.seed if args.seed is None else args.seed
+    check_study_args(args.samples, seed)
+    if args.record < 0:
+        raise ConfigError("--record", args.record, "must be an integer >= 0")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", args.workers, "must be an integer >= 1")
+    sets = [load_gain_set(p) for p in args.gains or []]
+    if not sc.uncertainty.active:
+        con.warn(f"{sc.name} has no [uncertainty] section: every sample is the same flight")
+    out = Path(args.out) if args.out else Path("adaptquad-out") / f"{sc.name}-montecarlo"
+    check_out_dir(out, args.force)
+    started = now_iso()
+    n_sets = 1 + len(sets)
+    bar, close = _progress_bar(con, f"montecarlo {sc.name}", None, unit="chunk")
+    try:
+        study = run_study(sc, args.samples, seed=seed, gain_sets=sets, record=args.record,
+                          workers=args.workers, dask=args.dask, out_dir=out, progress=bar,
+                          force=args.force)
+    finally:
+        close()
+    summary = write_study(study, out, command=[PROG, *argv], started=started)
+    con.out(f"{sc.name}: {args.samples} samples x {n_sets} gain set(s), seed {seed} -> {out}")
+    for label, e in summary["gain_sets"].items():
+        lo, hi = e["success_interval95"]
+        j = e["metrics"]["j"]
+        tz = e["metrics"]["settling_z_s"]
+        con.out(f"  {label}: success {100 * e['success_rate']:.1f} % [{100 * lo:.1f}, "
+                f"{100 * hi:.1f}], diverged {e['diverged']}, J mean {j['mean']:.6g} CVaR95 "
+                f"{j['cvar95']:.6g}, z settling median {tz['median']:.3g} s p95 "
+                f"{tz['p95']:.3g} s; worst J: sample {j['worst_sample']}")
     return 0
 
 
@@ -270,6 +323,28 @@ def build_parser() -> argparse.ArgumentParser:
     scenario_args(sp)
     sp.add_argument("--variant", action="append", metavar="NAME",
                     help="run only this variant (repeatable; default: all)")
+    sp.add_argument("--sample", type=int, metavar="K",
+                    help="fly sample K of the scenario's [uncertainty] (as in montecarlo)")
+    sp.add_argument("--seed", type=int, metavar="S",
+                    help="seed of --sample (default: uncertainty.seed)")
+
+    sp = sub.add_parser("montecarlo", parents=[quiet], help="Monte-Carlo robustness study",
+                        description="Fly N samples of the scenario's [uncertainty] with its own "
+                        "gains and every --gains set (the same samples for each), and write "
+                        "samples.csv, summary.json and figures. Rerunning on an unfinished "
+                        "folder resumes it. Default output: "
+                        "adaptquad-out/<scenario-name>-montecarlo.")
+    scenario_args(sp)
+    sp.add_argument("--samples", type=int, default=1000, metavar="N",
+                    help="number of samples (default 1000)")
+    sp.add_argument("--seed", type=int, metavar="S", help="seed (default: uncertainty.seed)")
+    sp.add_argument("--gains", action="append", metavar="FILE",
+                    help="a tune result.json or a TOML file of gains (repeatable)")
+    sp.add_argument("--record", type=int, default=200, metavar="N",
+                    help="record the first N samples for the envelope figure (default 200)")
+    ex = sp.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=int, metavar="N", help="local worker processes")
+    ex.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address")
 
     sp = sub.add_parser("tune", parents=[quiet], help="tune the gains with subregion PSO",
                         description="PSO search of the gains over the scenario's [tuning] box "
@@ -318,6 +393,7 @@ def main(argv: list[str] | None = None) -> int:
     commands = {"scenarios": lambda: _cmd_scenarios(args, con),
                 "simulate": lambda: _cmd_simulate(args, con, argv),
                 "tune": lambda: _cmd_tune(args, con, argv),
+                "montecarlo": lambda: _cmd_montecarlo(args, con, argv),
                 "reproduce": lambda: _cmd_reproduce(args, con, argv),
                 "bench": lambda: _cmd_bench(args, con, argv)}
     try:

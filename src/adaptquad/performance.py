@@ -30,7 +30,7 @@ from .kernels import layout as K
 from .scenario import OUTPUTS, PARAMS, Scenario
 
 __all__ = ["settling_time", "ivcl", "lrc", "settling_tolerances", "index_terms",
-           "flight_metrics", "weighted_cost"]
+           "flight_metrics", "weighted_cost", "settling_from_summary"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -234,12 +234,25 @@ def flight_metrics(result, windows: dict[str, tuple[float, float]] | None = None
 
 def _settling_from_summary(S: np.ndarray, duration: float, tc: float) -> np.ndarray:
     """Settling times from the kernel's summary row, with the kernel's own rule."""
-    code = int(S[K.S_STATUS])
-    last = S[K.S_LAST_EXC:K.S_LAST_EXC + 4]
-    last_sample = (int(S[K.S_N_SAMPLES]) - 1) * tc
+    return settling_from_summary(S[None, :], duration, tc)[0][0]
+
+
+def settling_from_summary(raw: np.ndarray, duration: float, tc: float
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """Settling times (n, 4) [s] and settled flags (n, 4) from kernel summary rows (n, N_S).
+
+    The kernel's rule: the last control sample with |e_i| outside the band (0 if never);
+    the duration, and not settled, when the last sample is outside the band or the flight
+    diverged; a flight stopped early keeps its last exceedance (settled unknown: False).
+    """
+    raw = np.atleast_2d(raw)
+    code = raw[:, K.S_STATUS].astype(int)[:, None]
+    last = raw[:, K.S_LAST_EXC:K.S_LAST_EXC + 4]
+    last_sample = ((raw[:, K.S_N_SAMPLES].astype(int) - 1) * tc)[:, None]
     st = np.maximum(last, 0.0)
-    if code == K.ST_STOPPED:
-        return st
-    if code != K.ST_OK:
-        return np.full(4, duration)
-    return np.where(last >= last_sample, duration, st)
+    never = last >= last_sample
+    ok = code == K.ST_OK
+    stopped = code == K.ST_STOPPED
+    settle = np.where(stopped, st, np.where(ok & ~never, st, duration))
+    settled = ok & ~never
+    return settle, settled

@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 
 __all__ = ["plot_tracking", "plot_estimates", "plot_disturbance", "plot_hover_comparison",
            "plot_xy", "plot_rotors", "plot_lyapunov", "plot_pso_history", "plot_particles",
-           "save_figure"]
+           "plot_ecdf", "plot_envelopes", "plot_sensitivity", "save_figure"]
 
 _OUT_LABELS = ("z [m]", r"$\phi$ [deg]", r"$\theta$ [deg]", r"$\psi$ [deg]")
 _OUT_SCALE = np.array([1.0, 180 / np.pi, 180 / np.pi, 180 / np.pi])
@@ -226,6 +226,96 @@ def plot_particles(history_positions, names, fig: Figure | None = None) -> Figur
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("iteration")
     fig.suptitle(f"Particle positions ({pos.shape[1]} particles)")
+    return fig
+
+
+# ------------------------------------------------------------------------------ Monte-Carlo
+_ECDF_METRICS = (("j", "J (eq. 31)", 1.0), ("settling_z_s", "z settling time [s]", 1.0),
+                 ("max_abs_phi", r"max $|e_\phi|$ [deg]", 180 / np.pi),
+                 ("rms_z", "RMS $e_z$ [m]", 1.0))
+
+
+def plot_ecdf(study, metrics=_ECDF_METRICS, fig: Figure | None = None) -> Figure:
+    """ECDF of key metrics of a Monte-Carlo study, one curve per gain set (log x where the
+    values span more than two decades)."""
+    fig, axes = _grid(fig, 2, 2, figsize=(10.0, 7.0))
+    n = study.n_samples
+    for ax, (key, label, scale) in zip(axes, metrics, strict=False):
+        for g in study.gain_sets:
+            x = np.sort(np.asarray(study.tables[g.label][key], dtype=float) * scale)
+            ax.step(x, np.arange(1, n + 1) / n, where="post", label=g.label)
+        pos = np.concatenate([np.asarray(study.tables[g.label][key]) * scale
+                              for g in study.gain_sets])
+        pos = pos[np.isfinite(pos) & (pos > 0)]
+        if pos.size and pos.max() / pos.min() > 100:
+            ax.set_xscale("log")
+        ax.set_xlabel(label)
+        ax.set_ylabel("fraction of flights")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize="small")
+    fig.suptitle(f"ECDF over {n} samples - {study.scenario.name} (seed {study.seed})")
+    return fig
+
+
+def plot_envelopes(study, fig: Figure | None = None) -> Figure | None:
+    """Median and 5-95 % band over the recorded samples of z and the angles, per gain set,
+    with the reference (of sample 0); None when nothing was recorded."""
+    if not study.envelopes:
+        return None
+    fig, axes = _grid(fig, 2, 2)
+    for gi, g in enumerate(study.gain_sets):
+        env = study.envelopes.get(g.label)
+        if env is None:
+            continue
+        t = env["t"]
+        ok = np.isfinite(t)
+        q = env["q"][:, ok] * _OUT_SCALE
+        color = f"C{gi}"
+        for i, ax in enumerate(axes):
+            lo, med, hi = np.nanpercentile(q[:, :, i], [5, 50, 95], axis=0)
+            ax.fill_between(t[ok], lo, hi, color=color, alpha=0.2, lw=0)
+            ax.plot(t[ok], med, color=color, lw=1.2,
+                    label=f"{g.label} (median, 5-95 %)" if i == 0 else None)
+            if gi == 0:
+                ax.plot(t[ok], env["qd"][0, ok, i] * _OUT_SCALE[i], "k--", lw=0.8,
+                        label="reference" if i == 0 else None)
+            _time_axis(ax, _OUT_LABELS[i])
+    axes[0].legend(fontsize="small")
+    n_rec = next(iter(study.envelopes.values()))["q"].shape[0]
+    fig.suptitle(f"Envelopes of the first {n_rec} samples - {study.scenario.name}")
+    return fig
+
+
+def plot_sensitivity(study, metric: str = "j", fig: Figure | None = None) -> Figure | None:
+    """``metric`` against the drawn quantity of largest |Spearman rho| (first gain set), one
+    scatter per gain set; None when nothing is drawn."""
+    from .montecarlo import rank_correlations
+
+    first = study.gain_sets[0].label
+    ranks = rank_correlations(study, first, metric)
+    if not ranks:
+        return None
+    name, rho = ranks[0]
+    base, _, ch = name.partition(".")
+    from .scenario import OUTPUTS
+
+    v = study.values[base]
+    x = v[:, OUTPUTS.index(ch)] if ch else v
+    fig, ax = _single(None, fig, figsize=(7.0, 5.0))
+    for gi, g in enumerate(study.gain_sets):
+        y = np.asarray(study.tables[g.label][metric], dtype=float)
+        ax.scatter(x, y, s=4, alpha=0.5, color=f"C{gi}", label=g.label)
+    y_all = np.concatenate([np.asarray(study.tables[g.label][metric]) for g in study.gain_sets])
+    y_pos = y_all[np.isfinite(y_all) & (y_all > 0)]
+    if y_pos.size and y_pos.max() / y_pos.min() > 100:
+        ax.set_yscale("log")
+    ax.set_xlabel(name)
+    ax.set_ylabel(metric)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    others = ", ".join(f"{n} {r:+.2f}" for n, r in ranks[1:4])
+    ax.set_title(f"most influential: {name} (Spearman rho = {rho:+.2f}, {first})\n"
+                 f"next: {others}", fontsize="small")
     return fig
 
 

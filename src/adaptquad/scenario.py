@@ -25,6 +25,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .params import Vehicle, check_finite, check_positive, load_vehicle, vehicle_from_mapping
+from .uncertainty import Uncertainty, check_scenario
 
 OUTPUTS = ("z", "phi", "theta", "psi")
 PARAMS = ("m", "Ixx", "Iyy", "Izz")
@@ -547,6 +548,7 @@ class Scenario:
     cost: Cost = field(default_factory=Cost)
     limits: Limits = field(default_factory=Limits)
     tuning: Tuning = field(default_factory=Tuning)
+    uncertainty: Uncertainty = field(default_factory=Uncertainty)
     variants: tuple = ()
 
     def __post_init__(self):
@@ -556,6 +558,7 @@ class Scenario:
                               f"the vehicle cannot hover within its rotor limits: hover speed "
                               f"{v.hover_speed:.1f} rad/s must lie in [w_min, w_max] = "
                               f"[{v.w_min}, {v.w_max}]")
+        check_scenario(self)
 
     # Derived quantities ---------------------------------------------------------------------
     @property
@@ -592,6 +595,7 @@ _SECTIONS = {
     "cost": Cost,
     "limits": Limits,
     "tuning": Tuning,
+    "uncertainty": Uncertainty,
 }
 
 
@@ -692,6 +696,8 @@ def scenario_to_dict(sc: Scenario) -> dict:
             v = getattr(obj, f.name)
             if cls is Observer and f.name == "L" and obj.structure != "matrix":
                 continue
+            if v is None:  # [uncertainty]: a quantity that is not drawn
+                continue
             d[_file_key(cls, f.name)] = _plain(v)
         out[sec] = d
     if sc.variants:
@@ -721,11 +727,10 @@ def apply_overrides(sc: Scenario, overrides: dict) -> Scenario:
             raise ConfigError(key, val, "unknown field; use section.field, e.g. gains.lambda")
         sec, name = parts
         if name not in data[sec]:
-            if sec == "observer" and name == "L":
-                pass
-            else:
-                raise ConfigError(key, val,
-                                  f"unknown field; {sec} has: {', '.join(sorted(data[sec]))}")
+            cls = _SECTIONS.get(sec)
+            names = sorted({_file_key(cls, f.name) for f in fields(cls)}) if cls else []
+            if name not in names:
+                raise ConfigError(key, val, f"unknown field; {sec} has: {', '.join(names)}")
         data[sec][name] = val
     variants = data.pop("variants", None)
     new = scenario_from_dict(data)

@@ -103,6 +103,9 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_STOP_AT] = np.inf
     P[K.P_PENALTY] = sc.tuning.divergence_penalty
     P[K.P_XY_ON] = 1.0
+    # the true plant's rotor constants: the vehicle's, unless an uncertainty draw replaces them
+    P[K.P_B_PLANT], P[K.P_D_PLANT], P[K.P_JR_PLANT] = v.b, v.d, v.Jr
+    P[K.P_PLANT_ALLOC] = 0.0
     return P
 
 
@@ -239,15 +242,23 @@ def _run(P: np.ndarray, sim_dt: float, ratio: int, n_steps: int, n_rec: int,
     return S, R
 
 
-def simulate(sc: Scenario, gains: dict | None = None) -> SimResult:
+def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = None,
+             seed: int | None = None) -> SimResult:
     """Run one flight of a scenario with its trajectory recorded.
 
     ``gains`` (name -> value, names as in ``tuning.parameters``, e.g. ``{"lambda": 0.8}``)
     overrides the scenario's gains without the > 0 check of scenario files, so that tuned gains
-    on the wall of a search box that includes 0 can be flown.
+    on the wall of a search box that includes 0 can be flown. ``sample``: fly sample ``sample``
+    of the scenario's ``[uncertainty]`` (seed ``seed``, default the section's), bit for bit the
+    flight of that sample in a Monte-Carlo study (:mod:`adaptquad.montecarlo`).
     """
     sim = sc.simulation
-    P = build_params(sc)
+    if sample is not None:
+        from .uncertainty import sample_rows
+
+        P = sample_rows(sc, [sample], seed)[0][0]
+    else:
+        P = build_params(sc)
     if gains:
         set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float))
     n_ctrl = -(-sim.n_steps // sim.ratio)

@@ -115,6 +115,10 @@ from .layout import (
     P_WMIN,
     P_X0,
     P_XY_ON,
+    P_B_PLANT,
+    P_D_PLANT,
+    P_JR_PLANT,
+    P_PLANT_ALLOC,
     R_A_TRUE,
     R_CHI,
     R_DHAT,
@@ -190,7 +194,8 @@ _RCHI = _b.take(N_CHI)
 _RAT = _b.take(4)  # true [m, Ixx, Iyy, Izz]
 _RIAT = _b.take(4)  # their inverses (once per step, not once per stage)
 _RUA = _b.take(4)  # applied u
-_RJRO = _b.take()
+_RJRO = _b.take()  # Jr Omega_r with the plant's Jr (plant, eq. 6)
+_RJRON = _b.take()  # Jr Omega_r with the known Jr (controller and observer)
 _RFROZ = _b.take()
 _RSAT = _b.take()
 _RUC = _b.take(4)
@@ -358,13 +363,14 @@ def _dense_kappa_row(P, po, ps, Y, yo, ys, i, v0, v1, v2, v3, w0, w1, w2, w3):
 
 
 @njit(**_INL)
-def _deriv_core(P, po, ps, Y, yo, ys, DY, do, ds, at, iat, ua, jro, dd, frozen, trig, sn, cs,
-                dense, m1_used):
+def _deriv_core(P, po, ps, Y, yo, ys, DY, do, ds, at, iat, ua, jro, jro_n, dd, frozen, trig, sn,
+                cs, dense, m1_used):
     """dy/dt of the RK4 state (flight.derivative) with the trig values given; branch-free except
     on ``dense`` (a compile-time constant in the lane loops).
 
     ``at`` true [m, Ixx, Iyy, Izz], ``iat`` = 1.0 / at, ``ua`` applied u, ``dd`` disturbance
-    (4-tuples); ``m1_used``: some flight has the observer on with model "estimate" (when False the
+    (4-tuples); ``jro`` = Jr Omega_r with the plant's Jr, ``jro_n`` with the known Jr;
+    ``m1_used``: some flight has the observer on with model "estimate" (when False the
     four divisions 1 / a_hat are skipped: no flight selects them); ``trig`` =
     (cos phi, cos theta, sin phi, sin theta, cos psi, sin psi); ``sn``, ``cs`` sin and cos of the
     reference arguments (4-tuples).
@@ -456,8 +462,9 @@ def _deriv_core(P, po, ps, Y, yo, ys, DY, do, ds, at, iat, ua, jro, dd, frozen, 
     iam1 = e_ia1 if m1 else (iixx if m2 else P[po + ps * (P_NOMINAL_INV + 1)])
     iam2 = e_ia2 if m1 else (iiyy if m2 else P[po + ps * (P_NOMINAL_INV + 2)])
     iam3 = e_ia3 if m1 else (iizz if m2 else P[po + ps * (P_NOMINAL_INV + 3)])
+    jro_m = jro if m2 else jro_n  # the observer's model: the plant's own Jr only when "true"
     w0, w1, w2, w3 = _accel(g, am1, am2, am3, iam0, iam1, iam2, iam3, cphi, cth, u1, ua1, ua2,
-                            ua3, jro, p, q, r)
+                            ua3, jro_m, p, q, r)
     if dense:
         wd0 = _dense_w(P, po, ps, 0, w0, vz, p, q, r)
         wd1 = _dense_w(P, po, ps, 1, w1, vz, p, q, r)
@@ -547,7 +554,7 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist, frozen, ws):
     sn3, cs3 = _ref_trig(P, 0, 1, 3, t)
     _deriv_core(P, 0, 1, y, 0, 1, dy, 0, 1, (a_true[0], a_true[1], a_true[2], a_true[3]),
                 (1.0 / a_true[0], 1.0 / a_true[1], 1.0 / a_true[2], 1.0 / a_true[3]),
-                (u_app[0], u_app[1], u_app[2], u_app[3]), jr_omega,
+                (u_app[0], u_app[1], u_app[2], u_app[3]), jr_omega, jr_omega,
                 (dist[0], dist[1], dist[2], dist[3]), frozen,
                 (cphi, cth, sphi, sth, cpsi, spsi), (sn0, sn1, sn2, sn3), (cs0, cs1, cs2, cs3),
                 P[P_OBS_BLOCK] == 0.0, True)
@@ -791,7 +798,7 @@ def _deriv_lane(B, ln, dense, m1_used):
     cs = (B[_RCS * W + ln], B[(_RCS + 1) * W + ln], B[(_RCS + 2) * W + ln],
           B[(_RCS + 3) * W + ln])
     _deriv_core(B, ln, W, B, _RYT * W + ln, W, B, _RK * W + ln, W, at, iat, ua, B[_RJRO * W + ln],
-                dd, B[_RFROZ * W + ln] != 0.0, trig, sn, cs, dense, m1_used)
+                B[_RJRON * W + ln], dd, B[_RFROZ * W + ln] != 0.0, trig, sn, cs, dense, m1_used)
 
 
 @njit(**_JIT)
@@ -1035,7 +1042,7 @@ def _ctrl_lane(B, ln, t, tc, dense):
     freeze_mode = (aw == 1.0) | (aw == 3.0)
     obs_on = P[po + ps * P_OBS_ON] != 0.0
     comp_on = obs_on & (P[po + ps * P_OBS_COMP] != 0.0)
-    jro = B[_RJRO * W + ln]
+    jro = B[_RJRON * W + ln]
     (s, qr1, qr2, qd, qd1) = _track4(
         P, po, ps, B, yo, W, B[_RSN * W + ln], B[(_RSN + 1) * W + ln], B[(_RSN + 2) * W + ln],
         B[(_RSN + 3) * W + ln], B[_RCS * W + ln], B[(_RCS + 1) * W + ln], B[(_RCS + 2) * W + ln],
@@ -1080,12 +1087,17 @@ def _ctrl_lane(B, ln, t, tc, dense):
     tsat = B[_RTSAT * W + ln]
     tsn = tsat + tc
     B[_RTSAT * W + ln] = tsn if sat else tsat
-    ul0, ul1, ul2, ul3 = _alloc_core(w2a0, w2a1, w2a2, w2a3, b, dcoef, arm)
-    B[_RUA * W + ln] = ul0 if limits_on else u0
-    B[(_RUA + 1) * W + ln] = ul1 if limits_on else v1
-    B[(_RUA + 2) * W + ln] = ul2 if limits_on else v2
-    B[(_RUA + 3) * W + ln] = ul3 if limits_on else v3
-    B[_RJRO * W + ln] = jr * (-wa0 + wa1 - wa2 + wa3)  # errata 4
+    # the plant's forces from the applied speeds, with the plant's b, d (eq. 5)
+    ul0, ul1, ul2, ul3 = _alloc_core(w2a0, w2a1, w2a2, w2a3, P[po + ps * P_B_PLANT],
+                                     P[po + ps * P_D_PLANT], arm)
+    by_alloc = limits_on | (P[po + ps * P_PLANT_ALLOC] != 0.0)
+    B[_RUA * W + ln] = ul0 if by_alloc else u0
+    B[(_RUA + 1) * W + ln] = ul1 if by_alloc else v1
+    B[(_RUA + 2) * W + ln] = ul2 if by_alloc else v2
+    B[(_RUA + 3) * W + ln] = ul3 if by_alloc else v3
+    om_r = -wa0 + wa1 - wa2 + wa3  # errata 4
+    B[_RJRO * W + ln] = P[po + ps * P_JR_PLANT] * om_r
+    B[_RJRON * W + ln] = jr * om_r
     frozen = (not adapt_on) | (freeze_mode & sat & limits_on)
     B[_RFROZ * W + ln] = 1.0 if frozen else 0.0
     B[_RSAT * W + ln] = 1.0 if sat else 0.0
@@ -1153,6 +1165,7 @@ def _init_state(B, ln):
     for i in range(N_Y):
         B[(_RYT + i) * W + ln] = B[(_RY + i) * W + ln]
     B[_RJRO * W + ln] = 0.0
+    B[_RJRON * W + ln] = 0.0
     B[_RFROZ * W + ln] = 0.0 if B[P_ADAPT_ON * W + ln] != 0.0 else 1.0
     B[_RSTAT * W + ln] = 0.0
 

@@ -107,6 +107,12 @@ P_MAX_EST = _p.take()  # |a_hat_i| > MAX_EST * nominal_i counts as wind-up diver
 P_STOP_AT = _p.take()  # stop when the cost's lower bound reaches this (inf: never)
 P_PENALTY = _p.take()  # divergence penalty added to J
 P_XY_ON = _p.take()  # integrate x, y (they feed back into nothing; off in tuning)
+# the true plant's rotor constants (an uncertainty draw); P_B, P_D, P_JR above are the values the
+# controller and the observer know. Equal unless the scenario's [uncertainty] draws b, d or Jr.
+P_B_PLANT = _p.take()
+P_D_PLANT = _p.take()
+P_JR_PLANT = _p.take()
+P_PLANT_ALLOC = _p.take()  # 1: b or d of the plant differ from the controller's (apply eq. 5)
 N_P = _p.n
 
 # status codes -----------------------------------------------------------------------------

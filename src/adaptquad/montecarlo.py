@@ -1,0 +1,511 @@
+"""Monte-Carlo robustness studies: one scenario's ``[uncertainty]``, thousands of flights, one or
+more gain sets flown on the same samples, and the statistics an engineer signs off on.
+
+:func:`run_study` draws samples ``0 .. n-1`` (see :mod:`adaptquad.uncertainty`: sample ``i`` is
+the same flight whatever ``n``, the chunking or the executor), flies every gain set on all of
+them in the compiled batch kernel, and returns per-flight metrics (:class:`Study`).
+:func:`summarise` turns them into per-gain-set statistics, :func:`write_study` into a folder:
+
+``samples.csv``
+    one row per (gain set, sample): sample id, every drawn value with its unit, status,
+    settling time / RMS / max error per output, SIVCL, per-rotor LRC, each index term;
+``summary.json``
+    per gain set: success rate with its 95 % Wilson interval, and per metric mean, median,
+    IQR, p95, CVaR95, worst and the worst sample's id (replay it with
+    ``adaptquad simulate SCENARIO --sample K --seed S``);
+``ecdf.png``, ``envelopes.png``, ``sensitivity.png``
+    ECDFs with one curve per gain set, time envelopes (median and 5-95 % band) of z and the
+    angles from the first ``record`` samples, and the key metric against the drawn quantity of
+    largest rank correlation.
+
+Definitions. A flight *succeeds* when it completes (no divergence) and all four outputs are
+settled, i.e. inside the scenario's settling band from their settling time to the end. A
+never-settled output has settling time = the flight's duration (the paper's rule, eq. 29),
+so settling statistics are censored at the duration. CVaR95 is the mean of the worst
+``ceil(0.05 n)`` values (the upper tail: larger is worse for every metric here).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError
+from .kernels import layout as K
+from .scenario import GAIN_NAMES, OUTPUTS, Scenario, scenario_to_dict, to_toml
+from .uncertainty import STREAM_STUDY, draw, sample_rows, value_columns
+
+__all__ = ["GainSet", "load_gain_set", "Study", "run_study", "summarise", "write_study",
+           "wilson_interval", "cvar", "flight_table", "CHUNK"]
+
+CHUNK = 512  # execution chunk (flights per kernel call); any multiple of 8 gives the same rows
+MAX_STUDY_SAMPLES = 1_000_000
+Z95 = 1.959963984540054
+
+
+# ------------------------------------------------------------------------------ gain sets
+@dataclass(frozen=True)
+class GainSet:
+    """A labelled set of gains: name (``lambda``, ``gamma1.phi``, ...) -> value."""
+
+    label: str
+    gains: tuple = ()  # ((name, value), ...)
+    source: str = ""
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self.gains)
+
+
+def _gain_names() -> set[str]:
+    return set(GAIN_NAMES) | {f"{g}.{o}" for g in GAIN_NAMES for o in OUTPUTS}
+
+
+def _check_gains(field_name: str, gains: dict) -> tuple:
+    if not isinstance(gains, dict) or not gains:
+        raise ConfigError(field_name, gains, "must hold a table of gains, e.g. lambda = 0.8")
+    allowed = _gain_names()
+    out = []
+    for k, v in gains.items():
+        if k not in allowed:
+            raise ConfigError(f"{field_name}: {k}", v, "unknown gain; allowed: lambda, gamma1, "
+                              "k_d, gamma2, or gain.output (e.g. gamma1.phi)")
+        vals = v if isinstance(v, list) else [v]
+        if len(vals) == 4 and "." not in k:
+            for i, x in enumerate(vals):
+                out.append((f"{k}.{OUTPUTS[i]}", _gain_value(field_name, k, x)))
+            continue
+        if len(vals) != 1:
+            raise ConfigError(f"{field_name}: {k}", v, "must be a number or a list of 4")
+        out.append((k, _gain_value(field_name, k, vals[0])))
+    return tuple(out)
+
+
+def _gain_value(field_name: str, k: str, x: Any) -> float:
+    if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x) or x < 0:
+        raise ConfigError(f"{field_name}: {k}", x, "must be a finite number >= 0")
+    return float(x)
+
+
+def load_gain_set(path: str | Path, label: str | None = None) -> GainSet:
+    """A gain set from a ``tune`` result.json (its chosen gains) or a TOML file of gains
+    (``lambda = 0.8`` ... at the top level or under ``[gains]``)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError("--gains", str(path), "no such file (a tune result.json or a TOML "
+                          "file of gains)")
+    text = p.read_text(encoding="utf-8", errors="strict") if p.stat().st_size < 10e6 else None
+    if text is None:
+        raise ConfigError("--gains", str(path), "file too large (at most 10 MB)")
+    if p.suffix == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConfigError("--gains", str(path), f"not valid JSON ({exc.msg})") from None
+        gains = data.get("best_gains") if isinstance(data, dict) else None
+        if isinstance(data, dict) and isinstance(data.get("chosen_gains"), dict):
+            gains = data["chosen_gains"]
+        if gains is None:
+            raise ConfigError("--gains", str(path), "a result.json needs 'best_gains'")
+    else:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError("--gains", str(path), f"TOML syntax error: {exc}") from None
+        gains = data.get("gains", data)
+    if label is None:
+        label = p.parent.name if p.name == "result.json" and p.parent.name else p.stem
+    return GainSet(label, _check_gains(f"--gains {p.name}", gains), source=str(p))
+
+
+def scenario_gain_set(sc: Scenario) -> GainSet:
+    """The scenario's own gains, labelled ``scenario``."""
+    g = sc.gains
+    items = []
+    for name, vals in (("lambda", g.lambda_), ("gamma1", g.gamma1), ("k_d", g.k_d),
+                       ("gamma2", g.gamma2)):
+        items += [(f"{name}.{o}", float(v)) for o, v in zip(OUTPUTS, vals, strict=True)]
+    return GainSet("scenario", tuple(items), source=f"{sc.name} [gains]")
+
+
+# ------------------------------------------------------------------------------ statistics
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (95 % by default)."""
+    if n <= 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z / den * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends (rounding aside)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return (lo, hi)
+
+
+def cvar(x, alpha: float = 0.95) -> float:
+    """Mean of the worst ``ceil((1 - alpha) n)`` values (upper tail) of ``x``."""
+    x = np.sort(np.asarray(x, dtype=float))
+    if x.size == 0:
+        return math.nan
+    k = max(1, math.ceil((1.0 - alpha) * x.size - 1e-9))
+    return float(np.mean(x[-k:]))
+
+
+def _stats(x: np.ndarray, ids: np.ndarray) -> dict:
+    x = np.asarray(x, dtype=float)
+    q25, med, q75, p95 = np.percentile(x, [25, 50, 75, 95])
+    worst = int(np.argmax(x))
+    return {"mean": float(np.mean(x)), "median": float(med), "iqr": float(q75 - q25),
+            "q25": float(q25), "q75": float(q75), "p95": float(p95), "cvar95": cvar(x),
+            "worst": float(x[worst]), "worst_sample": int(ids[worst])}
+
+
+# ------------------------------------------------------------------------------ metrics
+def flight_table(raw: np.ndarray, sc: Scenario, control_period: float | None = None
+                 ) -> dict[str, np.ndarray]:
+    """Per-flight metrics from kernel summary rows (n, N_S): name -> array (n,)."""
+    from .performance import settling_from_summary
+
+    tc = sc.simulation.control_period_s if control_period is None else control_period
+    duration = sc.simulation.dt_s * sc.simulation.n_steps
+    code = raw[:, K.S_STATUS].astype(int)
+    settle, settled = settling_from_summary(raw, duration, tc)
+    n_samp = raw[:, K.S_N_SAMPLES]
+    flown = np.maximum(n_samp * tc, tc)
+    t: dict[str, np.ndarray] = {"status_code": code, "t_end_s": raw[:, K.S_T_END].copy()}
+    for i, o in enumerate(OUTPUTS):
+        t[f"settling_{o}_s"] = settle[:, i]
+        t[f"settled_{o}"] = settled[:, i]
+        t[f"rms_{o}"] = np.sqrt(raw[:, K.S_SSE + i] / flown)
+        t[f"max_abs_{o}"] = raw[:, K.S_MAXABS + i].copy()
+    for r in range(4):
+        t[f"lrc_rotor{r + 1}"] = raw[:, K.S_LRC + r].copy()
+        t[f"ivcl_rotor{r + 1}"] = raw[:, K.S_IVCL + r].copy()
+    t["sivcl"] = raw[:, K.S_SIVCL].copy()
+    t["sst"] = raw[:, K.S_SST].copy()
+    t["slrs"] = raw[:, K.S_SLRS].copy()
+    t["j"] = raw[:, K.S_J].copy()
+    t["success"] = (code == K.ST_OK) & settled.all(axis=1)
+    return t
+
+
+_UNITS = {"z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
+# metrics summarised in summary.json (every one: larger is worse)
+SUMMARY_METRICS = tuple(
+    [f"settling_{o}_s" for o in OUTPUTS] + [f"rms_{o}" for o in OUTPUTS]
+    + [f"max_abs_{o}" for o in OUTPUTS] + ["sivcl", "sst", "slrs", "j"])
+
+
+# ------------------------------------------------------------------------------ the study
+@dataclass
+class Study:
+    """A finished study: the scenario, the gain sets, the sample ids, the drawn values and the
+    per-flight metrics of each gain set (``tables[label][metric] -> (n,)``), plus the recorded
+    outputs of the first ``record`` samples (``envelopes[label]``: t (m,), q and q_d (r, m, 4))."""
+
+    scenario: Scenario
+    seed: int
+    gain_sets: list[GainSet]
+    ids: np.ndarray
+    values: dict[str, np.ndarray]
+    tables: dict[str, dict[str, np.ndarray]]
+    raw: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+    envelopes: dict[str, dict[str, np.ndarray]] = field(repr=False, default_factory=dict)
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.ids.size)
+
+
+def _digest(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _chunks(n: int, record: int) -> list[tuple[int, int, bool]]:
+    """(start, stop, recorded) execution chunks: the recorded samples first, then CHUNK each."""
+    out = []
+    r = min(record, n)
+    if r:
+        out.append((0, r, True))
+    s = r
+    while s < n:
+        out.append((s, min(n, s + CHUNK), False))
+        s += CHUNK
+    return out
+
+
+def _decimation(sc: Scenario, points: int = 400) -> int:
+    n_ctrl = -(-sc.simulation.n_steps // sc.simulation.ratio)
+    return max(1, n_ctrl // points)
+
+
+def _fly_chunk(task):
+    """Worker task: fly samples [start, stop) with one gain set; return (raw, recorded)."""
+    from .kernels.flight import empty_outputs, fly_batch
+    from .simulate import set_gains
+
+    sc, seed, gains, start, stop, recorded = task
+    sim = sc.simulation
+    P, _ = sample_rows(sc, np.arange(start, stop), seed, STREAM_STUDY)
+    if gains:
+        names = [k for k, _ in gains]
+        set_gains(P, names, np.array([[v for _, v in gains]] * P.shape[0]))
+    every = _decimation(sc) if recorded else 1
+    n_ctrl = -(-sim.n_steps // sim.ratio)
+    n_rec = -(-n_ctrl // every) if recorded else 0
+    S, R = empty_outputs(P.shape[0], n_rec)
+    fly_batch(np.ascontiguousarray(P), float(sim.dt_s), int(sim.ratio), int(sim.n_steps),
+              int(every), S, R)
+    rec = None
+    if recorded:
+        rec = {"t": R[0, :, K.R_T].copy(), "q": R[:, :, K.R_Y + 2:K.R_Y + 6].copy(),
+               "qd": R[:, :, K.R_QD:K.R_QD + 4].copy()}
+    return S, rec
+
+
+def check_study_args(n_samples: Any, seed: Any) -> None:
+    """Validate the sample count and the seed (ConfigError naming the flag)."""
+    if isinstance(n_samples, bool) or not isinstance(n_samples, int | np.integer) \
+            or not 1 <= n_samples <= MAX_STUDY_SAMPLES:
+        raise ConfigError("--samples", n_samples, f"must be an integer in [1, "
+                          f"{MAX_STUDY_SAMPLES:,}]")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ConfigError("--seed", seed, "must be an integer >= 0")
+
+
+def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
+              gain_sets: list[GainSet] | None = None, include_scenario: bool = True,
+              record: int = 200, workers: int | None = None, dask: str | None = None,
+              out_dir: str | Path | None = None, progress: Callable[[int, int], None] | None
+              = None, force: bool = False) -> Study:
+    """Fly ``n_samples`` samples of ``sc``'s uncertainty with each gain set.
+
+    Parameters
+    ----------
+    sc : Scenario
+        Its ``[uncertainty]`` section defines the samples (an empty section gives ``n``
+        identical flights).
+    n_samples : int
+        Samples ``0 .. n_samples - 1``.
+    seed : int, optional
+        Default: ``sc.uncertainty.seed``.
+    gain_sets : list of GainSet
+        Flown beside the scenario's own gains (labelled ``scenario``) unless
+        ``include_scenario`` is False.
+    record : int
+        The first ``record`` samples are recorded (decimated to ~400 points) for the envelopes.
+    workers, dask
+        Executor (see :func:`adaptquad.parallel.make_executor`); the default runs in this
+        process, the kernel using all numba threads.
+    out_dir : path, optional
+        Checkpoint folder: finished chunks are kept in ``out_dir/chunks`` and reused on rerun.
+    progress : callable, optional
+        ``progress(done, total)`` after each chunk.
+    """
+    from .parallel import make_executor
+
+    seed = sc.uncertainty.seed if seed is None else seed
+    check_study_args(n_samples, seed)
+    sets = ([scenario_gain_set(sc)] if include_scenario else []) + list(gain_sets or [])
+    if not sets:
+        raise ConfigError("--gains", None, "no gain set to fly")
+    labels = [g.label for g in sets]
+    if len(set(labels)) != len(labels):
+        raise ConfigError("--gains", labels, "gain-set labels must be distinct")
+    record = max(0, min(int(record), n_samples))
+    ids = np.arange(n_samples)
+    chunks = _chunks(n_samples, record)
+    sc_id = _digest(scenario_to_dict(sc))
+    tasks, keys = [], []
+    for gi, g in enumerate(sets):
+        for (a, b, rec) in chunks:
+            tasks.append((sc, seed, g.gains, a, b, rec))
+            keys.append((gi, a, b, rec, _digest([sc_id, seed, g.gains, a, b, rec,
+                                                 _decimation(sc) if rec else 1])))
+    results: dict[int, Any] = {}
+    cdir = Path(out_dir) / "chunks" if out_dir is not None else None
+    if cdir is not None:
+        cdir.mkdir(parents=True, exist_ok=True)
+        for j, key in enumerate(keys):
+            got = _load_chunk(cdir, key)
+            if got is not None:
+                results[j] = got
+    todo = [j for j in range(len(tasks)) if j not in results]
+    if progress:
+        progress(len(results), len(tasks))
+    if todo:
+        with make_executor(workers=workers, dask=dask) as ex:
+            for k, res in ex.map_unordered(_fly_chunk, [tasks[j] for j in todo]):
+                j = todo[k]
+                results[j] = res
+                if cdir is not None:
+                    _save_chunk(cdir, keys[j], res)
+                if progress:
+                    progress(len(results), len(tasks))
+    values = draw(sc.uncertainty, seed, ids, STREAM_STUDY)
+    tables, raws, envs = {}, {}, {}
+    for gi, g in enumerate(sets):
+        js = [j for j, k in enumerate(keys) if k[0] == gi]
+        raw = np.concatenate([results[j][0] for j in js])
+        raws[g.label] = raw
+        tables[g.label] = flight_table(raw, sc)
+        rec = [results[j][1] for j in js if results[j][1] is not None]
+        if rec:
+            envs[g.label] = rec[0]
+    return Study(sc, int(seed), sets, ids, values, tables, raws, envs)
+
+
+def _chunk_path(cdir: Path, key) -> Path:
+    gi, a, b, rec, digest = key
+    return cdir / f"g{gi:02d}_{a:07d}_{b:07d}_{digest}.npz"
+
+
+def _save_chunk(cdir: Path, key, res) -> None:
+    from .fileio import write_atomic
+
+    S, rec = res
+    arrays = {"raw": S, "digest": np.array(key[4])}
+    if rec is not None:
+        arrays.update({f"rec_{k}": v for k, v in rec.items()})
+    write_atomic(_chunk_path(cdir, key), lambda fh: np.savez(fh, **arrays), mode="wb")
+
+
+def _load_chunk(cdir: Path, key):
+    p = _chunk_path(cdir, key)
+    if not p.is_file():
+        return None
+    try:
+        with np.load(p) as z:
+            if str(z["digest"]) != key[4]:
+                return None
+            S = z["raw"]
+            rec = None
+            if "rec_t" in z:
+                rec = {k: z[f"rec_{k}"] for k in ("t", "q", "qd")}
+    except Exception:  # a corrupt checkpoint is recomputed, never trusted
+        return None
+    if S.ndim != 2 or S.shape != (key[2] - key[1], K.N_S):
+        return None
+    return S, rec
+
+
+# ------------------------------------------------------------------------------ summary
+def summarise(study: Study) -> dict:
+    """Per gain set: success rate with its Wilson interval, statistics of every metric."""
+    out: dict[str, Any] = {
+        "scenario": study.scenario.name, "seed": study.seed, "n_samples": study.n_samples,
+        "stream": STREAM_STUDY,
+        "uncertainty": {k: str(v) for k, v in study.scenario.uncertainty.dists().items()},
+        "definitions": {
+            "success": "completed (no divergence) and all four outputs settled in the band",
+            "settling": f"{study.scenario.cost.settling} band (eq. 29); never settled = the "
+                        "flight's duration",
+            "cvar95": "mean of the worst ceil(0.05 n) values",
+            "interval": "95 % Wilson score interval",
+        },
+        "gain_sets": {},
+    }
+    for g in study.gain_sets:
+        t = study.tables[g.label]
+        n = study.n_samples
+        s = int(np.sum(t["success"]))
+        lo, hi = wilson_interval(s, n)
+        div = int(np.sum((t["status_code"] != K.ST_OK) & (t["status_code"] != K.ST_STOPPED)))
+        entry = {"gains": dict(g.gains), "source": g.source, "successes": s,
+                 "success_rate": s / n, "success_interval95": [lo, hi], "diverged": div,
+                 "settled_rate": {o: float(np.mean(t[f"settled_{o}"])) for o in OUTPUTS},
+                 "metrics": {m: _stats(t[m], study.ids) for m in SUMMARY_METRICS}}
+        out["gain_sets"][g.label] = entry
+    return out
+
+
+def csv_columns(study: Study) -> list[str]:
+    """The header of samples.csv (names with units)."""
+    cols = ["gain_set", "sample"]
+    cols += [f"{n} [{u}]" for n, u, _ in value_columns(study.scenario.uncertainty)]
+    cols += ["status"]
+    for o in OUTPUTS:
+        u = _UNITS[o]
+        cols += [f"settling_{o} [s]", f"settled_{o}", f"rms_{o} [{u}]", f"max_abs_{o} [{u}]"]
+    cols += [f"lrc_rotor{r} [rad^2/s]" for r in range(1, 5)]
+    cols += [f"ivcl_rotor{r} [rad]" for r in range(1, 5)]
+    cols += ["sivcl", "sst", "slrs", "j"]
+    return cols
+
+
+def _csv_text(study: Study) -> str:
+    unc_cols = value_columns(study.scenario.uncertainty)
+    lines = [",".join(csv_columns(study))]
+    vals = []
+    for name, _u, ch in unc_cols:
+        base = name.split(".")[0]
+        v = study.values[base]
+        vals.append(v[:, ch] if ch is not None else v)
+    for g in study.gain_sets:
+        t = study.tables[g.label]
+        cols = []
+        for o in OUTPUTS:
+            cols += [t[f"settling_{o}_s"], t[f"settled_{o}"].astype(int), t[f"rms_{o}"],
+                     t[f"max_abs_{o}"]]
+        cols += [t[f"lrc_rotor{r}"] for r in range(1, 5)]
+        cols += [t[f"ivcl_rotor{r}"] for r in range(1, 5)]
+        cols += [t["sivcl"], t["sst"], t["slrs"], t["j"]]
+        status = [K.STATUS_NAMES[c] for c in t["status_code"]]
+        for i, sid in enumerate(study.ids):
+            row = [g.label, str(int(sid))] + [repr(float(v[i])) for v in vals] + [status[i]]
+            row += [repr(float(c[i])) if c.dtype.kind == "f" else str(int(c[i])) for c in cols]
+            lines.append(",".join(row))
+    return "\n".join(lines) + "\n"
+
+
+def write_study(study: Study, out_dir: str | Path, *, command=None, started=None,
+                figures: bool = True) -> dict:
+    """samples.csv, summary.json, scenario.toml, provenance.json and the figures; returns the
+    summary."""
+    from .results import provenance, write_json, write_text
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarise(study)
+    write_text(out / "samples.csv", _csv_text(study))
+    write_text(out / "scenario.toml", to_toml(scenario_to_dict(study.scenario)))
+    if figures:
+        from . import plots
+
+        figs = {"ecdf.png": plots.plot_ecdf(study),
+                "envelopes.png": plots.plot_envelopes(study),
+                "sensitivity.png": plots.plot_sensitivity(study)}
+        for name, fig in figs.items():
+            if fig is not None:
+                plots.save_figure(fig, out / name)
+        summary["figures"] = [n for n, f in figs.items() if f is not None]
+    write_json(out / "summary.json", summary)
+    write_json(out / "provenance.json",
+               provenance(command=command, scenario=study.scenario.name, seed=study.seed,
+                          started=started))
+    return summary
+
+
+def rank_correlations(study: Study, label: str, metric: str = "j") -> list[tuple[str, float]]:
+    """Spearman rank correlation of ``metric`` with every drawn value column, largest |rho|
+    first (NaN-free columns with spread only)."""
+    from scipy.stats import spearmanr
+
+    y = study.tables[label][metric]
+    out = []
+    for name, _u, ch in value_columns(study.scenario.uncertainty):
+        v = study.values[name.split(".")[0]]
+        x = v[:, ch] if ch is not None else v
+        if np.ptp(x) == 0 or np.ptp(y) == 0:
+            continue
+        rho = float(spearmanr(x, y).statistic)
+        if math.isfinite(rho):
+            out.append((name, rho))
+    return sorted(out, key=lambda p: -abs(p[1]))

@@ -1,0 +1,432 @@
+"""Uncertainty: distributions over the true plant, the initial state and the disturbance, and the
+reproducible draws that turn a scenario into thousands of uncertain flights.
+
+A scenario's ``[uncertainty]`` section (:class:`Uncertainty`) gives each uncertain quantity a
+distribution, written as a string::
+
+    m = "uniform(0.7, 1.3)"             # factor on vehicle.m
+    b = "normal(1.0, 0.05, 0.8, 1.2)"   # mean, std, truncated to [lo, hi]
+    Jr = "loguniform(0.5, 2.0)"
+    roll_deg = "uniform(-15, 15)"       # absolute initial roll [deg]
+    z_m = 0.2                           # fixed (a plain number)
+
+Quantities (:data:`QUANTITIES`): the true plant's ``m, Ixx, Iyy, Izz, b, d, Jr`` as factors on
+the vehicle's values; the initial position, attitude, velocity and Euler rates as absolute values
+(replacing ``[initial]``); ``disturbance_amplitude`` (a factor) and ``disturbance_phase_rad`` (a
+phase shift) of each 2x2 block of the exosystem's initial state (eq. 44), drawn independently per
+channel; ``schedule_factor``, a factor on every factor of the ``[plant]`` parameter schedule.
+
+Nothing the controller uses knows a draw: its initial estimates a_hat(0), the observer's
+nominal model and the allocation inverse keep the scenario's values; only the plant moves. The
+observer model ``"true"`` (the plant's own m, I: sim3's reproduction setting) is therefore refused
+under uncertainty unless ``oracle_observer = true`` asks for it as an oracle comparison.
+
+Reproducible sampling
+---------------------
+Sample ``i`` of seed ``s`` is a function of ``(s, i)`` alone: samples come in fixed blocks of
+:data:`SAMPLE_BLOCK`; block ``c`` draws from ``default_rng(SeedSequence(s, spawn_key=(stream,
+c)))`` one matrix ``U`` of uniforms of shape ``(N_UNIFORMS, SAMPLE_BLOCK)``, one row per
+quantity component in the fixed order of :data:`QUANTITIES` (unused rows are drawn too, so adding
+an uncertain quantity never changes the others' draws), and sample ``i`` is column ``i mod
+SAMPLE_BLOCK`` of its block. Every distribution maps one uniform ``u`` by its inverse CDF. So
+the draws do not depend on how many samples are asked for, on the chunking or on the workers, and
+every gain set or controller compared in one study flies the same samples (common random
+numbers). ``stream`` separates purposes: 0 for studies and held-out validation, 1 for the
+samples a tuner trains on.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from scipy.special import ndtr, ndtri
+
+from .errors import ConfigError
+
+__all__ = ["Dist", "parse_dist", "Uncertainty", "QUANTITIES", "SAMPLE_BLOCK", "uniforms",
+           "draw", "apply_draws", "sample_rows", "STREAM_STUDY", "STREAM_TRAIN"]
+
+SAMPLE_BLOCK = 64
+STREAM_STUDY = 0
+STREAM_TRAIN = 1
+MAX_SAMPLES = 10_000_000
+
+# name -> (width, kind, unit). kind "factor": multiplies a value (> 0); "value": absolute.
+QUANTITIES: dict[str, tuple[int, str, str]] = {
+    "m": (1, "factor", "1 (x vehicle.m)"),
+    "Ixx": (1, "factor", "1 (x vehicle.Ixx)"),
+    "Iyy": (1, "factor", "1 (x vehicle.Iyy)"),
+    "Izz": (1, "factor", "1 (x vehicle.Izz)"),
+    "b": (1, "factor", "1 (x vehicle.b)"),
+    "d": (1, "factor", "1 (x vehicle.d)"),
+    "Jr": (1, "factor", "1 (x vehicle.Jr)"),
+    "x_m": (1, "value", "m"),
+    "y_m": (1, "value", "m"),
+    "z_m": (1, "value", "m"),
+    "roll_deg": (1, "value", "deg"),
+    "pitch_deg": (1, "value", "deg"),
+    "yaw_deg": (1, "value", "deg"),
+    "vx_m_s": (1, "value", "m/s"),
+    "vy_m_s": (1, "value", "m/s"),
+    "vz_m_s": (1, "value", "m/s"),
+    "roll_rate_deg_s": (1, "value", "deg/s"),
+    "pitch_rate_deg_s": (1, "value", "deg/s"),
+    "yaw_rate_deg_s": (1, "value", "deg/s"),
+    "disturbance_amplitude": (4, "factor", "1 (x each block of disturbance.chi0)"),
+    "disturbance_phase_rad": (4, "value", "rad (phase shift of each block)"),
+    "schedule_factor": (1, "factor", "1 (x every plant.schedule_factors entry)"),
+}
+_ROW: dict[str, int] = {}
+_n = 0
+for _name, (_w, _k, _u) in QUANTITIES.items():
+    _ROW[_name] = _n
+    _n += _w
+N_UNIFORMS = _n
+_INITIAL = {  # quantity -> index in the 12-state vector, degrees?
+    "x_m": (0, False), "y_m": (1, False), "z_m": (2, False),
+    "roll_deg": (3, True), "pitch_deg": (4, True), "yaw_deg": (5, True),
+    "vx_m_s": (6, False), "vy_m_s": (7, False), "vz_m_s": (8, False),
+    "roll_rate_deg_s": (9, True), "pitch_rate_deg_s": (10, True), "yaw_rate_deg_s": (11, True),
+}
+PLANT_QUANTITIES = ("m", "Ixx", "Iyy", "Izz", "b", "d", "Jr")
+
+
+# ------------------------------------------------------------------------------ distributions
+@dataclass(frozen=True)
+class Dist:
+    """One distribution: ``kind`` in fixed, uniform, normal (truncated), loguniform."""
+
+    kind: str
+    params: tuple
+
+    @property
+    def lo(self) -> float:
+        """Smallest value the distribution can return."""
+        return self.params[0] if self.kind == "fixed" else self.params[-2]
+
+    @property
+    def hi(self) -> float:
+        """Largest value the distribution can return."""
+        return self.params[0] if self.kind == "fixed" else self.params[-1]
+
+    @property
+    def is_fixed(self) -> bool:
+        return self.kind == "fixed" or self.lo == self.hi
+
+    def ppf(self, u: np.ndarray) -> np.ndarray:
+        """The value for uniforms ``u`` in [0, 1) (inverse CDF)."""
+        u = np.asarray(u, dtype=float)
+        k, p = self.kind, self.params
+        if k == "fixed":
+            return np.full(u.shape, p[0])
+        if k == "uniform":
+            return p[0] + (p[1] - p[0]) * u
+        if k == "loguniform":
+            a, b = math.log(p[0]), math.log(p[1])
+            return np.clip(np.exp(a + (b - a) * u), p[0], p[1])
+        mean, std, lo, hi = p
+        if std == 0.0:
+            return np.full(u.shape, mean)
+        fa, fb = ndtr((lo - mean) / std), ndtr((hi - mean) / std)
+        return np.clip(mean + std * ndtri(fa + (fb - fa) * u), lo, hi)
+
+    def mean(self) -> float:
+        """The distribution's mean (for tests and documentation)."""
+        k, p = self.kind, self.params
+        if k == "fixed":
+            return p[0]
+        if k == "uniform":
+            return 0.5 * (p[0] + p[1])
+        if k == "loguniform":
+            if p[0] == p[1]:
+                return p[0]
+            return (p[1] - p[0]) / math.log(p[1] / p[0])
+        mean, std, lo, hi = p
+        if std == 0.0:
+            return mean
+        a, b = (lo - mean) / std, (hi - mean) / std
+        phi = lambda x: math.exp(-0.5 * x * x) / math.sqrt(2 * math.pi)  # noqa: E731
+        z = float(ndtr(b) - ndtr(a))
+        return mean + std * (phi(a) - phi(b)) / z
+
+    def __str__(self) -> str:
+        return f"{self.kind}({', '.join(repr(x) for x in self.params)})"
+
+
+_ARGS = {"uniform": 2, "loguniform": 2, "normal": 4, "fixed": 1}
+_SPEC = re.compile(r"^\s*([a-z]+)\s*\((.*)\)\s*$")
+
+
+def parse_dist(field: str, value: Any) -> Dist:
+    """A :class:`Dist` from ``"uniform(lo, hi)"``, ``"normal(mean, std, lo, hi)"``,
+    ``"loguniform(lo, hi)"``, ``"fixed(v)"`` or a plain number (fixed)."""
+    allowed = ('a number or "uniform(lo, hi)", "normal(mean, std, lo, hi)", '
+               '"loguniform(lo, hi)", "fixed(v)"')
+    if isinstance(value, bool):
+        raise ConfigError(field, value, f"must be {allowed}")
+    if isinstance(value, int | float):
+        x = float(value)
+        if not math.isfinite(x):
+            raise ConfigError(field, value, "must be finite")
+        return Dist("fixed", (x,))
+    if not isinstance(value, str):
+        raise ConfigError(field, value, f"must be {allowed}")
+    m = _SPEC.match(value)
+    if not m or m.group(1) not in _ARGS:
+        raise ConfigError(field, value, f"unknown distribution; allowed: {allowed}")
+    kind = m.group(1)
+    try:
+        args = tuple(float(a) for a in m.group(2).split(",")) if m.group(2).strip() else ()
+    except ValueError:
+        raise ConfigError(field, value, "the arguments must be numbers") from None
+    if len(args) != _ARGS[kind]:
+        raise ConfigError(field, value, f"{kind} takes {_ARGS[kind]} numbers")
+    if not all(math.isfinite(a) for a in args):
+        raise ConfigError(field, value, "the arguments must be finite")
+    if kind in ("uniform", "loguniform") and args[0] > args[1]:
+        raise ConfigError(field, value, "needs lo <= hi")
+    if kind == "loguniform" and args[0] <= 0:
+        raise ConfigError(field, value, "loguniform needs lo > 0")
+    if kind == "normal":
+        mean, std, lo, hi = args
+        if std < 0:
+            raise ConfigError(field, value, "needs std >= 0")
+        if lo > hi:
+            raise ConfigError(field, value, "needs lo <= hi (the truncation bounds)")
+        if not lo <= mean <= hi and std == 0:
+            raise ConfigError(field, value, "with std = 0 the mean must lie in [lo, hi]")
+        if std > 0 and float(ndtr((hi - mean) / std) - ndtr((lo - mean) / std)) < 1e-12:
+            raise ConfigError(field, value, "the truncation interval holds no probability")
+    return Dist(kind, args)
+
+
+# ------------------------------------------------------------------------------ the section
+@dataclass(frozen=True)
+class Uncertainty:
+    """The ``[uncertainty]`` section: a distribution string (or number) per quantity; ``None``
+    (absent) keeps the scenario's value. ``seed``: default seed of studies; ``oracle_observer``:
+    allow observer model "true" (the drawn plant) as an explicitly labelled oracle."""
+
+    m: Any = None
+    Ixx: Any = None
+    Iyy: Any = None
+    Izz: Any = None
+    b: Any = None
+    d: Any = None
+    Jr: Any = None
+    x_m: Any = None
+    y_m: Any = None
+    z_m: Any = None
+    roll_deg: Any = None
+    pitch_deg: Any = None
+    yaw_deg: Any = None
+    vx_m_s: Any = None
+    vy_m_s: Any = None
+    vz_m_s: Any = None
+    roll_rate_deg_s: Any = None
+    pitch_rate_deg_s: Any = None
+    yaw_rate_deg_s: Any = None
+    disturbance_amplitude: Any = None
+    disturbance_phase_rad: Any = None
+    schedule_factor: Any = None
+    seed: int = 0
+    oracle_observer: bool = False
+
+    def __post_init__(self):
+        for name, (_w, kind, _u) in QUANTITIES.items():
+            v = getattr(self, name)
+            if v is None:
+                continue
+            dist = parse_dist(f"uncertainty.{name}", v)
+            if kind == "factor" and dist.lo <= 0:
+                raise ConfigError(f"uncertainty.{name}", v, "a factor must be > 0 everywhere "
+                                  "(lo > 0)")
+            if name in ("roll_deg", "pitch_deg") and max(abs(dist.lo), abs(dist.hi)) >= 90:
+                raise ConfigError(f"uncertainty.{name}", v,
+                                  "roll and pitch must lie in (-90, 90) degrees")
+            object.__setattr__(self, name, str(dist) if isinstance(v, str) else dist.params[0])
+        s = self.seed
+        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+            raise ConfigError("uncertainty.seed", s, "must be an integer >= 0")
+        if not isinstance(self.oracle_observer, bool):
+            raise ConfigError("uncertainty.oracle_observer", self.oracle_observer,
+                              "must be true or false")
+
+    def dists(self) -> dict[str, Dist]:
+        """The uncertain quantities (those given), name -> Dist."""
+        return {n: parse_dist(f"uncertainty.{n}", getattr(self, n)) for n in QUANTITIES
+                if getattr(self, n) is not None}
+
+    @property
+    def active(self) -> bool:
+        """True when any quantity is given."""
+        return any(getattr(self, n) is not None for n in QUANTITIES)
+
+    @property
+    def draws_plant(self) -> bool:
+        """True when a true-plant parameter is drawn (not fixed at its factor 1)."""
+        d = self.dists()
+        return any(n in d and not (d[n].is_fixed and d[n].lo == 1.0) for n in PLANT_QUANTITIES)
+
+
+def check_scenario(sc) -> None:
+    """Cross-field checks of [uncertainty] against the rest of a scenario (ConfigError)."""
+    unc = sc.uncertainty
+    if not unc.active:
+        return
+    if unc.draws_plant and not unc.oracle_observer and sc.observer.enabled:
+        for f in ("model", "gamma_model"):
+            if getattr(sc.observer, f) == "true":
+                raise ConfigError(f"observer.{f}", "true",
+                                  "must be 'nominal' or 'estimate' when [uncertainty] draws the "
+                                  "plant's parameters ('true' hands the observer the drawn "
+                                  "plant; set uncertainty.oracle_observer = true to compare "
+                                  "against that oracle on purpose)")
+    d = unc.dists()
+    ph = d.get("disturbance_phase_rad")
+    if ph is not None and not (ph.is_fixed and ph.lo == 0.0):
+        A = np.asarray(sc.disturbance.A)
+        for i in range(4):
+            blk = A[2 * i:2 * i + 2, 2 * i:2 * i + 2]
+            mask = np.ones(8, dtype=bool)
+            mask[2 * i:2 * i + 2] = False
+            ok = (blk[0, 0] == 0 and blk[1, 1] == 0 and blk[0, 1] * blk[1, 0] < 0
+                  and np.all(A[2 * i:2 * i + 2][:, mask] == 0))
+            if not ok:
+                raise ConfigError("uncertainty.disturbance_phase_rad",
+                                  unc.disturbance_phase_rad,
+                                  "a phase shift needs every 2x2 block of disturbance.A to be an "
+                                  "undamped oscillator [[0, a], [-b, 0]] with a b > 0")
+
+
+# ------------------------------------------------------------------------------ sampling
+def _check_ids(ids) -> np.ndarray:
+    ids = np.asarray(ids)
+    if ids.ndim != 1 or (ids.size and (not np.issubdtype(ids.dtype, np.integer)
+                                       or ids.min() < 0 or ids.max() >= MAX_SAMPLES)):
+        raise ConfigError("samples", ids.tolist()[:5],
+                          f"sample ids must be integers in [0, {MAX_SAMPLES})")
+    return ids.astype(np.int64)
+
+
+def uniforms(seed: int, ids, stream: int = STREAM_STUDY) -> np.ndarray:
+    """The uniforms of samples ``ids``: shape (len(ids), N_UNIFORMS); see the module doc."""
+    ids = _check_ids(ids)
+    out = np.empty((ids.size, N_UNIFORMS))
+    blocks = ids // SAMPLE_BLOCK
+    for c in np.unique(blocks):
+        ss = np.random.SeedSequence(int(seed), spawn_key=(int(stream), int(c)))
+        U = np.random.default_rng(ss).random((N_UNIFORMS, SAMPLE_BLOCK))
+        sel = blocks == c
+        out[sel] = U[:, ids[sel] % SAMPLE_BLOCK].T
+    return out
+
+
+def draw(unc: Uncertainty, seed: int, ids, stream: int = STREAM_STUDY) -> dict[str, np.ndarray]:
+    """Drawn values of the uncertain quantities of samples ``ids``: name -> (n,) or (n, 4)."""
+    U = uniforms(seed, ids, stream)
+    out = {}
+    for name, dist in unc.dists().items():
+        w = QUANTITIES[name][0]
+        r = _ROW[name]
+        vals = dist.ppf(U[:, r:r + w])
+        out[name] = vals[:, 0] if w == 1 else vals
+    return out
+
+
+def apply_draws(P: np.ndarray, sc, values: dict[str, np.ndarray]) -> None:
+    """Write drawn values into kernel rows ``P`` (n, N_P) built from ``sc``, in place.
+
+    The controller's and the observer's parameters (a_hat(0), the nominal model, the
+    allocation inverse's b, d, Jr) are left as built: only the plant and the initial state move.
+    """
+    from .kernels import layout as K
+
+    v = sc.vehicle
+    for name, off in (("m", K.P_M), ("Ixx", K.P_IXX), ("Iyy", K.P_IYY), ("Izz", K.P_IZZ)):
+        if name in values:
+            P[:, off] = getattr(v, name) * values[name]
+    for name, off in (("b", K.P_B_PLANT), ("d", K.P_D_PLANT), ("Jr", K.P_JR_PLANT)):
+        if name in values:
+            P[:, off] = getattr(v, name) * values[name]
+    if "b" in values or "d" in values:
+        P[:, K.P_PLANT_ALLOC] = np.where((P[:, K.P_B_PLANT] != v.b) | (P[:, K.P_D_PLANT] != v.d),
+                                         1.0, 0.0)
+    moved_attitude = False
+    for name, (i, deg) in _INITIAL.items():
+        if name in values:
+            x = np.asarray(values[name], dtype=float)
+            P[:, K.P_X0 + i] = np.radians(x) if deg else x
+            moved_attitude = moved_attitude or 2 <= i <= 5
+    if moved_attitude and sc.cost.settling == "relative":
+        qd0 = sc.reference.evaluate([0.0])[0]
+        e0 = P[:, K.P_X0 + 2:K.P_X0 + 6] - qd0
+        tol = sc.cost.band * np.abs(e0)
+        P[:, K.P_SETTLE_TOL:K.P_SETTLE_TOL + 4] = np.where(tol > 0.0, tol, sc.cost.abs_tol)
+    if "disturbance_amplitude" in values or "disturbance_phase_rad" in values:
+        A = np.asarray(sc.disturbance.A)
+        chi0 = np.asarray(sc.disturbance.chi0)
+        n = P.shape[0]
+        amp = values.get("disturbance_amplitude", np.ones((n, 4)))
+        ph = values.get("disturbance_phase_rad", np.zeros((n, 4)))
+        for i in range(4):
+            c0, c1 = chi0[2 * i], chi0[2 * i + 1]
+            if "disturbance_phase_rad" in values:
+                # eq. 44 block [[0, a], [-bb, 0]] (checked): chi_1 = r sin(w t + phi),
+                # chi_2 = (r w / a) cos(w t + phi), w = sqrt(a bb); a phase shift delta rotates
+                # (chi_1, chi_2 a / w); exact (no rounding) at delta = 0
+                a, bb = A[2 * i, 2 * i + 1], -A[2 * i + 1, 2 * i]
+                w = math.sqrt(a * bb)
+                cd, sd = np.cos(ph[:, i]), np.sin(ph[:, i])
+                r0 = c0 * cd + (c1 * (a / w)) * sd
+                r1 = c1 * cd - (c0 * (w / a)) * sd
+            else:
+                r0, r1 = c0, c1
+            P[:, K.P_CHI0 + 2 * i] = amp[:, i] * r0
+            P[:, K.P_CHI0 + 2 * i + 1] = amp[:, i] * r1
+    if "schedule_factor" in values:
+        f = values["schedule_factor"][:, None]
+        P[:, K.P_SCHED_F:K.P_SCHED_F + 4 * K.MAX_SCHEDULE] *= f
+
+
+def sample_rows(sc, ids, seed: int | None = None, stream: int = STREAM_STUDY,
+                base: np.ndarray | None = None, dt: float | None = None
+                ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Kernel rows for samples ``ids`` of ``sc``'s uncertainty (seed default: the section's).
+
+    Returns ``(P, values)``: rows (n, N_P) and the drawn values (see :func:`draw`). ``base``:
+    a row from :func:`~adaptquad.simulate.build_params` to start from (built if None).
+    """
+    from .simulate import build_params
+
+    seed = sc.uncertainty.seed if seed is None else seed
+    if base is None:
+        base = build_params(sc, dt=dt)
+    ids = _check_ids(ids)
+    P = np.tile(base, (ids.size, 1))
+    values = draw(sc.uncertainty, seed, ids, stream)
+    apply_draws(P, sc, values)
+    return P, values
+
+
+def value_columns(unc: Uncertainty) -> list[tuple[str, str, int | None]]:
+    """(column name, unit, channel) of every drawn value, in sample-file order."""
+    from .scenario import OUTPUTS
+
+    cols = []
+    for name in unc.dists():
+        w, _k, unit = QUANTITIES[name]
+        if w == 1:
+            cols.append((name, unit, None))
+        else:
+            cols += [(f"{name}.{OUTPUTS[i]}", unit, i) for i in range(w)]
+    return cols
+
+
+def section_fields() -> list[str]:
+    """File keys of the section (for error messages and the schema)."""
+    return [f.name for f in fields(Uncertainty)]
