@@ -43,7 +43,7 @@ from .kernels import layout as K
 from .scenario import GAIN_NAMES, OUTPUTS, Scenario, scenario_to_dict, to_toml
 from .uncertainty import STREAM_STUDY, draw, sample_rows, value_columns
 
-__all__ = ["GainSet", "load_gain_set", "Study", "run_study", "summarise", "write_study",
+__all__ = ["GainSet", "load_gain_set", "Study", "run_study", "summarise", "write_study", "combine",
            "wilson_interval", "cvar", "flight_table", "CHUNK"]
 
 CHUNK = 512  # execution chunk (flights per kernel call); any multiple of 8 gives the same rows
@@ -360,6 +360,23 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
         if rec:
             envs[g.label] = rec[0]
     return Study(sc, int(seed), sets, ids, values, tables, raws, envs)
+
+
+def combine(studies: dict[str, Study]) -> Study:
+    """One study of several configurations flown on the same samples (e.g. observer on / off),
+    each study's first gain set relabelled by its key, for side-by-side summaries and figures."""
+    first = next(iter(studies.values()))
+    sets, tables, raws, envs = [], {}, {}, {}
+    for label, st in studies.items():
+        if st.seed != first.seed or not np.array_equal(st.ids, first.ids):
+            raise ConfigError("studies", label, "must share the seed and the sample ids")
+        g0 = st.gain_sets[0]
+        sets.append(GainSet(label, g0.gains, source=f"{st.scenario.name}: {g0.source}"))
+        tables[label] = st.tables[g0.label]
+        raws[label] = st.raw[g0.label]
+        if g0.label in st.envelopes:
+            envs[label] = st.envelopes[g0.label]
+    return Study(first.scenario, first.seed, sets, first.ids, first.values, tables, raws, envs)
 
 
 def _chunk_path(cdir: Path, key) -> Path:

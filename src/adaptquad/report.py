@@ -49,6 +49,7 @@ class Budget:
     subregions: int = 5
     particles: int = 8
     iterations: int = 100
+    robust_samples: int = 1000  # Monte-Carlo samples of the robustness section
 
 
 PAPER_BUDGET = Budget()
@@ -146,7 +147,7 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)
     budget = budget or (QUICK_BUDGET if quick else PAPER_BUDGET)
-    bar = _Progress(total=7 + 2 * len(settings), enabled=progress)
+    bar = _Progress(total=8 + 2 * len(settings), enabled=progress)
     started = time.time()
     sections: list[str] = []
     try:
@@ -241,6 +242,63 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
     text = _report_text(sections, budget, time.time() - started)
     write_atomic(report_path, lambda fh: fh.write(text))
     return report_path
+
+
+ROBUST_CONFIGS = (
+    ("observer on (estimate model)", {}),
+    ("observer on (nominal model)", {"observer.model": "nominal", "observer.gamma_model":
+                                     "nominal"}),
+    ("observer off", {"observer.enabled": False}),
+    ("oracle observer (true model)", {"observer.model": "true",
+                                      "uncertainty.oracle_observer": True}),
+)
+
+
+def _robustness_section(out: Path, figdir: Path, n: int) -> str:
+    """The paper's Table 2 row-1 gains on sim3-uncertain, observer variants on the same
+    samples: summary table and ECDF / envelope figures."""
+    from . import montecarlo as mc
+    from . import plots
+
+    base = _load("sim3-uncertain")
+    studies = {}
+    for label, sets in ROBUST_CONFIGS:
+        studies[label] = mc.run_study(base.replace(**sets), n)
+    st = mc.combine(studies)
+    summary = mc.write_study(st, out / "robustness", command="reproduce", figures=False)
+    plots.save_figure(plots.plot_ecdf(st), figdir / "robustness_ecdf.png")
+    env = plots.plot_envelopes(st)
+    if env is not None:
+        plots.save_figure(env, figdir / "robustness_envelopes.png")
+    unc = ", ".join(f"{k} {v}" for k, v in base.uncertainty.dists().items())
+    lines = ["## Robustness: the paper's gains under uncertainty", "",
+             f"Table 2 row-1 gains (Lambda = 0.8193, Gamma1 = 0.3193, K_D = 0.5686) on "
+             f"`sim3-uncertain`, {n} samples (seed {st.seed}), every configuration on the same "
+             f"samples. Drawn: {unc}. The controller's initial estimates stay 0.8 x nominal; "
+             "the observer's model is the live estimate a_hat unless stated. The oracle row "
+             "hands the observer the drawn plant (what sim3's `model = \"true\"` does): a "
+             "bound, not a controller one could build.", "",
+             "| configuration | success [95 % CI] | diverged | settled z / phi / theta / psi |"
+             " z settling median / p95 [s] | J mean | J CVaR95 | worst sample |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for label, e in summary["gain_sets"].items():
+        lo, hi = e["success_interval95"]
+        sr = e["settled_rate"]
+        tz = e["metrics"]["settling_z_s"]
+        j = e["metrics"]["j"]
+        lines.append(
+            f"| {label} | {100 * e['success_rate']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
+            f"{e['diverged']} | " + " / ".join(f"{100 * sr[o]:.0f} %" for o in sr)
+            + f" | {tz['median']:.2f} / {tz['p95']:.2f} | {_fmt(j['mean'])} | "
+            f"{_fmt(j['cvar95'])} | {j['worst_sample']} |")
+    lines += ["", "A flight succeeds when it completes and all four outputs end inside the "
+              "settling band (0.01 m / 0.01 rad); a never-settled output counts the full 15 s. "
+              "Replay any sample with `adaptquad simulate sim3-uncertain --sample K` (add the "
+              "configuration's `--set` overrides). Per-flight rows: `robustness/samples.csv`; "
+              "statistics: `robustness/summary.json`.", "",
+              "![ECDF](figures/robustness_ecdf.png)", "",
+              "![envelopes](figures/robustness_envelopes.png)"]
+    return "\n".join(lines)
 
 
 def _fig7(res, figdir: Path, plots) -> None:
