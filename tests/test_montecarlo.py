@@ -228,3 +228,78 @@ def test_gain_files(tmp_path):
         (tmp_path / "bad.toml").write_text(text)
         with pytest.raises(ConfigError):
             mc.load_gain_set(tmp_path / "bad.toml")
+
+
+# ------------------------------------------------------------------------------ the CLI
+def _cli(capsys, args):
+    from adaptquad.cli import main
+
+    code = main(args)
+    cap = capsys.readouterr()
+    return code, cap.out, [ln for ln in cap.err.splitlines() if ln.strip()]
+
+
+FASTMC = ["--set", "simulation.duration_s=1.0"]
+
+
+def test_cli_study_then_replay_worst(capsys, tmp_path):
+    import json
+
+    (tmp_path / "g.toml").write_text("lambda = 2.0\nk_d = 2.0\n")
+    out = tmp_path / "mc"
+    code, text, err = _cli(capsys, ["montecarlo", "sim3-uncertain", "--samples", "40", "--seed",
+                                    "3", "--gains", str(tmp_path / "g.toml"), "--record", "8",
+                                    "--out", str(out), *FASTMC])
+    assert code == 0, err
+    assert "scenario:" in text and "g:" in text
+    summary = json.loads((out / "summary.json").read_text())
+    worst = summary["gain_sets"]["scenario"]["metrics"]["j"]["worst_sample"]
+    rep = tmp_path / "rep"
+    code, text, err = _cli(capsys, ["simulate", "sim3-uncertain", "--sample", str(worst),
+                                    "--seed", "3", "--out", str(rep), *FASTMC])
+    assert code == 0, err
+    m = json.loads((rep / "metrics.json").read_text())
+    assert m["cost"]["j"] == summary["gain_sets"]["scenario"]["metrics"]["j"]["worst"]
+    # a finished folder is not overwritten without --force
+    code, _, err = _cli(capsys, ["montecarlo", "sim3-uncertain", "--samples", "40", "--out",
+                                 str(out), *FASTMC])
+    assert code == 2 and len(err) == 1
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--set", 'uncertainty.m="gauss(1, 2)"'], "uncertainty.m"),
+    (["--set", 'uncertainty.m="uniform(1.3, 0.7)"'], "uncertainty.m"),
+    (["--set", 'uncertainty.b="normal(1, -0.1, 0.5, 1.5)"'], "uncertainty.b"),
+    (["--set", 'uncertainty.roll_deg="uniform(-100, 0)"'], "uncertainty.roll_deg"),
+    (["--set", "uncertainty.seed=-1"], "uncertainty.seed"),
+    (["--samples", "0"], "--samples"),
+    (["--samples", "-5"], "--samples"),
+    (["--seed", "-2"], "--seed"),
+    (["--record", "-1"], "--record"),
+    (["--gains", "/nonexistent/g.toml"], "--gains"),
+    (["--set", 'observer.model="true"'], "observer.model"),
+])
+def test_cli_bad_input(capsys, tmp_path, args, field):
+    code, _, err = _cli(capsys, ["montecarlo", "sim3-uncertain", "--out", str(tmp_path / "o"),
+                                 *FASTMC, *args])
+    assert code == 2
+    assert len(err) == 1 and field in err[0], err
+
+
+@pytest.mark.parametrize("text", ["lambda = [1, 2]\n", "lambda = -1\n", "speed = 2\n",
+                                  "lambda = \n", "gains = 3\n"])
+def test_cli_bad_gain_files(capsys, tmp_path, text):
+    (tmp_path / "g.toml").write_text(text)
+    code, _, err = _cli(capsys, ["montecarlo", "sim3-uncertain", "--gains",
+                                 str(tmp_path / "g.toml"), "--out", str(tmp_path / "o"),
+                                 *FASTMC])
+    assert code == 2 and len(err) == 1 and "--gains" in err[0], err
+
+
+def test_cli_sample_needs_uncertainty(capsys, tmp_path):
+    code, _, err = _cli(capsys, ["simulate", "sim3", "--sample", "1", "--out",
+                                 str(tmp_path / "o"), *FASTMC])
+    assert code == 2 and "--sample" in err[0]
+    code, _, err = _cli(capsys, ["simulate", "sim3-uncertain", "--seed", "1", "--out",
+                                 str(tmp_path / "o"), *FASTMC])
+    assert code == 2 and "--seed" in err[0]
