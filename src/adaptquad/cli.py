@@ -222,7 +222,43 @@ def _cmd_montecarlo(args, con: _Console, argv: list[str]) -> int:
     return 0
 
 
-_TUNING_FLAGS = ("subregions", "particles", "iterations", "seed")
+_TUNING_FLAGS = ("subregions", "particles", "iterations", "seed", "method", "budget")
+
+
+def _gains_text(g: dict) -> str:
+    return ", ".join(f"{k} = {v:.4g}" for k, v in g.items())
+
+
+def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
+    from .results import now_iso, provenance, write_json
+    from .robust import tune_robust
+
+    started = now_iso()
+    bar, close = _progress_bar(con, f"tune {sc.name} ({sc.tuning.method})", None,
+                               unit="flight")
+    try:
+        res = tune_robust(sc, out, workers=args.workers, dask=args.dask, progress=bar,
+                          force=args.force)
+    finally:
+        close()
+    write_json(out / "provenance.json",
+               provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
+                          started=started))
+    con.out(f"{sc.name}: {sc.tuning.method}, {res['flights_used']} flights "
+            f"({res['candidates_evaluated']} candidates x {res['samples_per_candidate']} "
+            f"samples), best training {res['aggregate']} J = {res['best_cost']:.6g}")
+    val = res.get("validation")
+    if val:
+        con.out(f"validated on {val['samples']} held-out samples (stream {val['stream']}, "
+                f"seed {val['seed']}), {val['aggregate']} of J (cost.form = "
+                f"{sc.cost.form}):")
+        for r in val["candidates"]:
+            mark = "*" if r["label"] == val["chosen"]["label"] else " "
+            con.out(f" {mark} {r['label']:<12} mean {r['mean']:.5g}  CVaR95 {r['cvar95']:.5g}  "
+                    f"success {100 * r['success_rate']:.1f} %  diverged {r['diverged']}  "
+                    f"({_gains_text(r['gains'])})")
+    con.out(f"chosen: {_gains_text(res['chosen_gains'])} -> {out / 'result.json'}")
+    return 0
 
 
 def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
@@ -237,6 +273,8 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", args.workers, "must be an integer >= 1")
     out = Path(args.out) if args.out else Path("adaptquad-out") / f"{sc.name}-tune"
+    if sc.tuning.robust:
+        return _tune_robust(args, con, argv, sc, out)
     from .objective import tune_scenario
 
     started = now_iso()
@@ -346,16 +384,23 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--workers", type=int, metavar="N", help="local worker processes")
     ex.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address")
 
-    sp = sub.add_parser("tune", parents=[quiet], help="tune the gains with subregion PSO",
-                        description="PSO search of the gains over the scenario's [tuning] box "
-                        "(the flags override its fields). Writes DIR/result.json; rerunning on "
-                        "a folder with an unfinished run resumes it. "
+    sp = sub.add_parser("tune", parents=[quiet], help="tune the gains",
+                        description="Search the gains over the scenario's [tuning] space with "
+                        "tuning.method (the flags override its fields): robust scoring on the "
+                        "scenario's [uncertainty] and held-out validation against the paper's "
+                        "gains, or, for method paper-pso with a linear scale, the paper's "
+                        "subregion PSO. Writes DIR/result.json; rerunning on a folder with an "
+                        "unfinished run resumes it. "
                         "Default output: adaptquad-out/<scenario-name>-tune.")
     scenario_args(sp)
     sp.add_argument("--subregions", type=int, metavar="K", help="divisions per axis")
     sp.add_argument("--particles", type=int, metavar="N", help="particles per subregion")
     sp.add_argument("--iterations", type=int, metavar="N", help="PSO iterations")
     sp.add_argument("--seed", type=int, metavar="S", help="random seed")
+    sp.add_argument("--method", metavar="NAME",
+                    help="cmaes | de | spso | random | paper-pso (tuning.method)")
+    sp.add_argument("--budget", type=int, metavar="FLIGHTS",
+                    help="flights to spend (tuning.budget; robust tuning)")
     ex = sp.add_mutually_exclusive_group()
     ex.add_argument("--workers", type=int, metavar="N", help="local worker processes")
     ex.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address")

@@ -171,7 +171,7 @@ def _stats(x: np.ndarray, ids: np.ndarray) -> dict:
 def flight_table(raw: np.ndarray, sc: Scenario, control_period: float | None = None
                  ) -> dict[str, np.ndarray]:
     """Per-flight metrics from kernel summary rows (n, N_S): name -> array (n,)."""
-    from .performance import settling_from_summary
+    from .performance import settling_from_summary, tracking_index
 
     tc = sc.simulation.control_period_s if control_period is None else control_period
     duration = sc.simulation.dt_s * sc.simulation.n_steps
@@ -191,7 +191,11 @@ def flight_table(raw: np.ndarray, sc: Scenario, control_period: float | None = N
     t["sivcl"] = raw[:, K.S_SIVCL].copy()
     t["sst"] = raw[:, K.S_SST].copy()
     t["slrs"] = raw[:, K.S_SLRS].copy()
-    t["j"] = raw[:, K.S_J].copy()
+    t["j_paper"] = raw[:, K.S_J].copy()
+    ti = tracking_index(raw, sc, tc, duration)
+    for k in ("track", "settle", "limits", "energy"):
+        t[f"index_{k}"] = ti[k]
+    t["j"] = ti["j"] if sc.cost.form == "tracking" else t["j_paper"]
     t["success"] = (code == K.ST_OK) & settled.all(axis=1)
     return t
 
@@ -200,7 +204,9 @@ _UNITS = {"z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
 # metrics summarised in summary.json (every one: larger is worse)
 SUMMARY_METRICS = tuple(
     [f"settling_{o}_s" for o in OUTPUTS] + [f"rms_{o}" for o in OUTPUTS]
-    + [f"max_abs_{o}" for o in OUTPUTS] + ["sivcl", "sst", "slrs", "j"])
+    + [f"max_abs_{o}" for o in OUTPUTS]
+    + ["sivcl", "sst", "slrs", "j_paper", "index_track", "index_settle", "index_limits",
+       "index_energy", "j"])
 
 
 # ------------------------------------------------------------------------------ the study
@@ -218,6 +224,7 @@ class Study:
     tables: dict[str, dict[str, np.ndarray]]
     raw: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
     envelopes: dict[str, dict[str, np.ndarray]] = field(repr=False, default_factory=dict)
+    stream: int = STREAM_STUDY
 
     @property
     def n_samples(self) -> int:
@@ -251,9 +258,9 @@ def _fly_chunk(task):
     from .kernels.flight import empty_outputs, fly_batch
     from .simulate import set_gains
 
-    sc, seed, gains, start, stop, recorded = task
+    sc, seed, gains, start, stop, recorded, stream = task
     sim = sc.simulation
-    P, _ = sample_rows(sc, np.arange(start, stop), seed, STREAM_STUDY)
+    P, _ = sample_rows(sc, np.arange(start, stop), seed, stream)
     if gains:
         names = [k for k, _ in gains]
         set_gains(P, names, np.array([[v for _, v in gains]] * P.shape[0]))
@@ -284,7 +291,7 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
               gain_sets: list[GainSet] | None = None, include_scenario: bool = True,
               record: int = 200, workers: int | None = None, dask: str | None = None,
               out_dir: str | Path | None = None, progress: Callable[[int, int], None] | None
-              = None, force: bool = False) -> Study:
+              = None, force: bool = False, stream: int = STREAM_STUDY) -> Study:
     """Fly ``n_samples`` samples of ``sc``'s uncertainty with each gain set.
 
     Parameters
@@ -308,6 +315,9 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
         Checkpoint folder: finished chunks are kept in ``out_dir/chunks`` and reused on rerun.
     progress : callable, optional
         ``progress(done, total)`` after each chunk.
+    stream : int
+        Sampling stream (0: studies; the tuner validates on stream 2, see
+        :mod:`adaptquad.robust`).
     """
     from .parallel import make_executor
 
@@ -326,8 +336,8 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
     tasks, keys = [], []
     for gi, g in enumerate(sets):
         for (a, b, rec) in chunks:
-            tasks.append((sc, seed, g.gains, a, b, rec))
-            keys.append((gi, a, b, rec, _digest([sc_id, seed, g.gains, a, b, rec,
+            tasks.append((sc, seed, g.gains, a, b, rec, stream))
+            keys.append((gi, a, b, rec, _digest([sc_id, seed, stream, g.gains, a, b, rec,
                                                  _decimation(sc) if rec else 1])))
     results: dict[int, Any] = {}
     cdir = Path(out_dir) / "chunks" if out_dir is not None else None
@@ -349,7 +359,7 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
                     _save_chunk(cdir, keys[j], res)
                 if progress:
                     progress(len(results), len(tasks))
-    values = draw(sc.uncertainty, seed, ids, STREAM_STUDY)
+    values = draw(sc.uncertainty, seed, ids, stream)
     tables, raws, envs = {}, {}, {}
     for gi, g in enumerate(sets):
         js = [j for j, k in enumerate(keys) if k[0] == gi]
@@ -359,7 +369,7 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
         rec = [results[j][1] for j in js if results[j][1] is not None]
         if rec:
             envs[g.label] = rec[0]
-    return Study(sc, int(seed), sets, ids, values, tables, raws, envs)
+    return Study(sc, int(seed), sets, ids, values, tables, raws, envs, stream)
 
 
 def combine(studies: dict[str, Study]) -> Study:
@@ -376,7 +386,8 @@ def combine(studies: dict[str, Study]) -> Study:
         raws[label] = st.raw[g0.label]
         if g0.label in st.envelopes:
             envs[label] = st.envelopes[g0.label]
-    return Study(first.scenario, first.seed, sets, first.ids, first.values, tables, raws, envs)
+    return Study(first.scenario, first.seed, sets, first.ids, first.values, tables, raws, envs,
+                 first.stream)
 
 
 def _chunk_path(cdir: Path, key) -> Path:
@@ -418,13 +429,15 @@ def summarise(study: Study) -> dict:
     """Per gain set: success rate with its Wilson interval, statistics of every metric."""
     out: dict[str, Any] = {
         "scenario": study.scenario.name, "seed": study.seed, "n_samples": study.n_samples,
-        "stream": STREAM_STUDY,
+        "stream": study.stream,
         "uncertainty": {k: str(v) for k, v in study.scenario.uncertainty.dists().items()},
         "definitions": {
             "success": "completed (no divergence) and all four outputs settled in the band",
             "settling": f"{study.scenario.cost.settling} band (eq. 29); never settled = the "
                         "flight's duration",
             "cvar95": "mean of the worst ceil(0.05 n) values",
+            "j": f"the scenario's index, cost.form = {study.scenario.cost.form!r} "
+                 "(j_paper: eq. 31 with the divergence penalty)",
             "interval": "95 % Wilson score interval",
         },
         "gain_sets": {},
@@ -453,7 +466,8 @@ def csv_columns(study: Study) -> list[str]:
         cols += [f"settling_{o} [s]", f"settled_{o}", f"rms_{o} [{u}]", f"max_abs_{o} [{u}]"]
     cols += [f"lrc_rotor{r} [rad^2/s]" for r in range(1, 5)]
     cols += [f"ivcl_rotor{r} [rad]" for r in range(1, 5)]
-    cols += ["sivcl", "sst", "slrs", "j"]
+    cols += ["sivcl", "sst", "slrs", "j_paper", "index_track", "index_settle", "index_limits",
+             "index_energy", "j"]
     return cols
 
 
@@ -473,7 +487,8 @@ def _csv_text(study: Study) -> str:
                      t[f"max_abs_{o}"]]
         cols += [t[f"lrc_rotor{r}"] for r in range(1, 5)]
         cols += [t[f"ivcl_rotor{r}"] for r in range(1, 5)]
-        cols += [t["sivcl"], t["sst"], t["slrs"], t["j"]]
+        cols += [t[k] for k in ("sivcl", "sst", "slrs", "j_paper", "index_track",
+                                "index_settle", "index_limits", "index_energy", "j")]
         status = [K.STATUS_NAMES[c] for c in t["status_code"]]
         for i, sid in enumerate(study.ids):
             row = [g.label, str(int(sid))] + [repr(float(v[i])) for v in vals] + [status[i]]

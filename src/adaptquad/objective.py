@@ -36,6 +36,8 @@ class ScenarioObjective:
         self.names = tuple(names if names is not None else tun.parameters)
         self.dt = float(tun.dt_s if dt is None else dt)
         self.early_stop = tun.early_stop if early_stop is None else bool(early_stop)
+        # the kernel's lower bound is that of the paper's J: no early stop for the other forms
+        self.early_stop = self.early_stop and scenario.cost.form == "paper"
         # the control period follows the tuning step (ratio 1), as in the step-size study
         self.ratio = 1
         self.n_steps = int(round(scenario.simulation.duration_s / self.dt))
@@ -66,7 +68,10 @@ class ScenarioObjective:
         return Summary(S, self.scenario.simulation.duration_s)
 
     def __call__(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:
-        return self.evaluate(X, pbest).cost.copy()
+        from .performance import scenario_index
+
+        S = self.evaluate(X, pbest)
+        return scenario_index(S.raw, self.scenario, control_period=self.dt * self.ratio)
 
 
 def tuning_spec(sc: Scenario):

@@ -30,7 +30,8 @@ from .kernels import layout as K
 from .scenario import OUTPUTS, PARAMS, Scenario
 
 __all__ = ["settling_time", "ivcl", "lrc", "settling_tolerances", "index_terms",
-           "flight_metrics", "weighted_cost", "settling_from_summary"]
+           "flight_metrics", "weighted_cost", "settling_from_summary", "tracking_index",
+           "scenario_index"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -256,3 +257,66 @@ def settling_from_summary(raw: np.ndarray, duration: float, tc: float
     settle = np.where(stopped, st, np.where(ok & ~never, st, duration))
     settled = ok & ~never
     return settle, settled
+
+
+# ------------------------------------------------------------------------------------------------
+# The well-posed index (cost.form = "tracking")
+# ------------------------------------------------------------------------------------------------
+def tracking_index(raw: np.ndarray, sc: Scenario, control_period: float | None = None,
+                   duration: float | None = None) -> dict[str, np.ndarray]:
+    """The default index of ``cost.form = "tracking"`` from kernel summary rows (n, N_S).
+
+    Four terms, each divided by a stated reference scale so that a reasonable flight scores
+    O(1) on each and none dominates by orders of magnitude:
+
+    * ``track`` = mean over the outputs of ISE_i / (e_ref,i^2 x 1 s): the integral of the
+      squared error against an error of ``cost.track_ref`` (1 m, 10 deg, 10 deg, 10 deg) held
+      for one second;
+    * ``settle`` = mean over the outputs of T_s,i / T, the settling times of eq. 29 (scenario
+      band) as a fraction of the flight (1 = never settled);
+    * ``limits`` = sum over the rotors of IVCL_r / (w_max T): the mean speed-limit violation
+      (eqs. 26-28) as a fraction of w_max;
+    * ``energy`` = sum over the rotors of LRC_r / (4 w_hover^2 T): the rotor energy (eq. 30)
+      relative to hovering for the whole flight (about 1 for any flight that stays up).
+
+    J = w_track track + w_settle settle + w_limits limits + w_energy energy + ``penalty``
+    (2 - t_div / T) if the flight diverged (finite; an earlier divergence costs more). A
+    controller that does nothing never settles (settle = 1) and accumulates the whole error
+    (track >> 1), so it ranks below any controller that flies, unlike the paper's J (docs).
+    """
+    raw = np.atleast_2d(raw)
+    c = sc.cost
+    sim = sc.simulation
+    tc = sim.control_period_s if control_period is None else control_period
+    T = sim.dt_s * sim.n_steps if duration is None else duration
+    settle, _settled = settling_from_summary(raw, T, tc)
+    e_ref = np.asarray(c.track_ref) * np.array([1.0, math.pi / 180, math.pi / 180,
+                                                math.pi / 180])
+    ise = raw[:, K.S_SSE:K.S_SSE + 4]
+    code = raw[:, K.S_STATUS].astype(int)
+    diverged = (code != K.ST_OK) & (code != K.ST_STOPPED)
+    t_end = raw[:, K.S_T_END]
+    # a diverged flight's error and energy so far are extrapolated to the whole flight
+    frac = np.where(diverged, T / np.maximum(t_end, tc), 1.0)
+    track = np.mean(ise / (e_ref**2 * 1.0), axis=1) * frac
+    settle_t = np.mean(settle, axis=1) / T
+    v = sc.vehicle
+    limits = np.sum(raw[:, K.S_IVCL:K.S_IVCL + 4], axis=1) / (v.w_max * T) * frac
+    energy = np.sum(raw[:, K.S_LRC:K.S_LRC + 4], axis=1) / (4.0 * v.hover_speed**2 * T) * frac
+    with np.errstate(over="ignore", invalid="ignore"):
+        j = c.w_track * track + c.w_settle * settle_t + c.w_limits * limits \
+            + c.w_energy * energy
+    j = np.where(np.isfinite(j), j, 1e6)  # an overflowing flight diverged
+    penalty = np.where(diverged, c.penalty * (2.0 - t_end / T), 0.0)
+    return {"track": track, "settle": settle_t, "limits": limits, "energy": energy,
+            "penalty": penalty, "j": np.minimum(j, 1e6) + penalty}
+
+
+def scenario_index(raw: np.ndarray, sc: Scenario, control_period: float | None = None,
+                   duration: float | None = None) -> np.ndarray:
+    """J of the scenario's ``cost.form`` for kernel summary rows: the kernel's J (eq. 31, with
+    the divergence penalty) for "paper", :func:`tracking_index` for "tracking"."""
+    raw = np.atleast_2d(raw)
+    if sc.cost.form == "paper":
+        return raw[:, K.S_J].copy()
+    return tracking_index(raw, sc, control_period, duration)["j"]

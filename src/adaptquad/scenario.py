@@ -33,6 +33,8 @@ ANTIWINDUP = {"none": 0, "freeze": 1, "projection": 2, "both": 3}
 MODELS = {"nominal": 0, "estimate": 1, "true": 2}
 OBSERVER_STRUCTURES = ("two-gain", "paper", "matrix")
 SETTLING_MODES = ("relative", "absolute")
+COST_FORMS = ("tracking", "paper")
+TUNING_METHODS = ("cmaes", "de", "spso", "random", "paper-pso")
 GAIN_NAMES = ("lambda", "gamma1", "k_d", "gamma2")
 MAX_STEPS = 1e8  # integration steps per flight (28 h of flight at 1 ms)
 MAX_SUBREGIONS = 100_000
@@ -397,7 +399,11 @@ class Adaptation:
 
 @dataclass(frozen=True)
 class Cost:
-    """Performance index J = SIVCL + SST + SLRS (eqs. 26-31), weights a, b, c (>= 0).
+    """Performance index. ``form = "paper"``: J = SIVCL + SST + SLRS (eqs. 26-31), weights a, b,
+    c (>= 0). ``form = "tracking"`` (default): the well-posed index of
+    :func:`adaptquad.performance.tracking_index`, J = w_track mean_i ISE_i / (e_ref,i^2 1 s) +
+    w_settle mean_i T_s,i / T + w_limits sum_r IVCL_r / (w_max T) + w_energy sum_r LRC_r /
+    (4 w_hover^2 T), + penalty (2 - t_div / T) for a diverged flight.
 
     Settling (eq. 29): the last control sample at which |e_i| exceeds the band; relative mode:
     band * |e_i(0)| (abs_tol where e_i(0) = 0), absolute mode: abs_tol (m for z, rad for angles,
@@ -415,8 +421,23 @@ class Cost:
     sivcl_ref: float = 1.0
     sst_ref: float = 1.0
     slrs_ref: float = 1.0
+    form: str = "tracking"
+    track_ref: tuple = (1.0, 10.0, 10.0, 10.0)
+    w_track: float = 1.0
+    w_settle: float = 1.0
+    w_limits: float = 1.0
+    w_energy: float = 0.1
+    penalty: float = 10.0
 
     def __post_init__(self):
+        _choice("cost.form", self.form, COST_FORMS)
+        object.__setattr__(self, "track_ref", _vec4("cost.track_ref", self.track_ref,
+                                                    positive=True))
+        for n in ("w_track", "w_settle", "w_limits", "w_energy", "penalty"):
+            v = check_finite(f"cost.{n}", getattr(self, n))
+            if not 0 <= v <= 1e6:
+                raise ConfigError(f"cost.{n}", v, "must lie in [0, 1e6]")
+            object.__setattr__(self, n, v)
         for n in ("a", "b", "c"):
             object.__setattr__(self, n, _vec4(f"cost.{n}", getattr(self, n), nonneg=True))
         _choice("cost.settling", self.settling, SETTLING_MODES)
@@ -464,7 +485,7 @@ class Tuning:
     """PSO tuning (eqs. 32-39) over a box split into subregions^dim parts (Remark 2)."""
 
     parameters: tuple = ("lambda", "gamma1", "k_d")
-    lower: tuple = (0.0, 0.0, 0.0)
+    lower: tuple = (0.01, 0.01, 0.01)
     upper: tuple = (500.0, 500.0, 500.0)
     subregions: int = 5
     particles: int = 8
@@ -478,6 +499,14 @@ class Tuning:
     early_stop: bool = True
     divergence_penalty: float = 1e9
     chunk_size: int = 5
+    method: str = "cmaes"
+    scale: Any = "log"
+    budget: int = 30_000
+    samples: int = 16
+    aggregate: str = "mean"
+    validation_samples: int = 1000
+    validate_top: int = 5
+    popsize: int = 0
 
     def __post_init__(self):
         params = self.parameters
@@ -518,6 +547,31 @@ class Tuning:
         _bool("tuning.early_stop", self.early_stop)
         object.__setattr__(self, "divergence_penalty",
                            check_positive("tuning.divergence_penalty", self.divergence_penalty))
+        _choice("tuning.method", self.method, TUNING_METHODS)
+        _choice("tuning.aggregate", self.aggregate, ("mean", "cvar"))
+        sc_ = self.scale
+        scales = [sc_] * len(params) if isinstance(sc_, str) else sc_
+        if not isinstance(scales, list | tuple) or len(scales) != len(params) \
+                or any(x not in ("linear", "log") for x in scales):
+            raise ConfigError("tuning.scale", sc_, f'must be "linear", "log" or a list of '
+                              f'{len(params)} of them')
+        for x, lo in zip(scales, self.lower, strict=True):
+            if x == "log" and lo <= 0:
+                raise ConfigError("tuning.lower", list(self.lower),
+                                  "a log-scaled parameter needs lower > 0")
+        object.__setattr__(self, "scale", sc_ if isinstance(sc_, str) else tuple(sc_))
+        for n, low in (("budget", 1), ("samples", 1), ("validation_samples", 1),
+                       ("validate_top", 1), ("popsize", 0)):
+            v = getattr(self, n)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ConfigError(f"tuning.{n}", v, f"must be an integer >= {low}")
+        if self.budget > 100_000_000:
+            raise ConfigError("tuning.budget", self.budget, "at most 1e8 flights")
+
+    @property
+    def robust(self) -> bool:
+        """True for the robust path (adaptquad.robust); False for the paper's subregion PSO."""
+        return not (self.method == "paper-pso" and self.scale == "linear")
 
 
 @dataclass(frozen=True)

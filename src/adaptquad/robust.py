@@ -1,0 +1,315 @@
+"""Robust tuning: an optimizer of :mod:`adaptquad.optimizers` over a :class:`~adaptquad.space.
+SearchSpace`, each candidate scored on K uncertain flights, the best few validated on M fresh
+ones.
+
+Scoring. Each candidate (a point of the search space, mapped to gains) flies the same K
+*training* samples of the scenario's ``[uncertainty]`` (stream 1 of seed ``tuning.seed``,
+samples ``0 .. K-1``; common random numbers: every candidate of every generation sees the same
+K flights, so costs are comparable across generations; the set is not rotated, and overfitting
+to it is what the validation measures). The candidate's cost is the mean, or the CVaR95, of
+the K flights' index (``cost.form``, see :func:`adaptquad.performance.scenario_index`). A
+scenario without ``[uncertainty]`` is scored on its nominal flight (K = 1).
+
+Budget. ``tuning.budget`` counts flights: each candidate costs K. The optimizer asks whole
+generations (one kernel call each, split into chunks over the executor's workers); the last
+generation is truncated to the budget (evaluated, counted for the best, not told).
+
+Validation. The ``tuning.validate_top`` best distinct candidates, the scenario's own gains and
+the paper's Table 2 row-1 gains fly ``tuning.validation_samples`` *held-out* samples (stream 2:
+disjoint from the training samples and from ``adaptquad montecarlo``'s stream 0) through
+:func:`adaptquad.montecarlo.run_study`; the chosen gains are the best validated candidate by the
+same aggregate. ``result.json`` holds the history (best-so-far against flights), the
+validation block and ``chosen_gains``.
+
+Resume. After every generation ``state.json`` holds the optimizer's checkpoint (its seed and
+the costs it was told; :func:`adaptquad.optimizers.restore_optimizer` replays them) and the
+history; a rerun with the same spec continues from it and ends with the same result.json.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError, ResultExistsError
+from .kernels import layout as K
+from .scenario import Scenario, scenario_to_dict
+from .uncertainty import STREAM_TRAIN, sample_rows
+
+__all__ = ["PAPER_ROW1", "RobustObjective", "tune_robust", "STREAM_VALID", "space_of"]
+
+STREAM_VALID = 2
+PAPER_ROW1 = {"lambda": 0.8193, "gamma1": 0.3193, "k_d": 0.5686}  # Table 2, row 1
+ROWS_PER_TASK = 512
+
+
+def space_of(sc: Scenario):
+    """The scenario's search space (``tuning.parameters``, box, ``tuning.scale``)."""
+    from .space import SearchSpace
+
+    t = sc.tuning
+    scale = t.scale if isinstance(t.scale, str) else list(t.scale)
+    return SearchSpace(list(t.parameters), list(t.lower), list(t.upper), scale=scale)
+
+
+def _fly_rows(task):
+    """Worker task: fly kernel rows; return the summaries."""
+    from .kernels.flight import empty_outputs, fly_batch
+
+    P, dt, ratio, n_steps = task
+    S, R = empty_outputs(P.shape[0], 0)
+    fly_batch(np.ascontiguousarray(P), dt, ratio, n_steps, 1, S, R)
+    return S
+
+
+class RobustObjective:
+    """Search vectors (gains) -> aggregated index over the K training flights.
+
+    ``objective(X) -> (n,)`` for gains ``X`` (n, dim) in the order of ``names``;
+    :meth:`flights` gives the per-flight indices (n, K).
+    """
+
+    def __init__(self, sc: Scenario, names, *, samples: int | None = None,
+                 aggregate: str | None = None, seed: int | None = None, executor=None):
+        t = sc.tuning
+        self.sc = sc
+        self.names = list(names)
+        self.dt = float(t.dt_s)
+        self.n_steps = int(round(sc.simulation.duration_s / self.dt))
+        self.aggregate = t.aggregate if aggregate is None else aggregate
+        seed = t.seed if seed is None else seed
+        from .simulate import build_params
+
+        base = build_params(sc, dt=self.dt)
+        base[K.P_XY_ON] = 0.0  # x, y feed back into nothing and enter no index term
+        if sc.uncertainty.active:
+            k = t.samples if samples is None else samples
+            self.base, _ = sample_rows(sc, np.arange(k), seed, STREAM_TRAIN, base=base)
+        else:
+            self.base = base[None, :]
+        self.k = self.base.shape[0]
+        self.executor = executor
+        self.n_flights = 0
+
+    def flights(self, X: np.ndarray) -> np.ndarray:
+        """Index of every (candidate, training sample): shape (n, K)."""
+        from .performance import scenario_index
+        from .simulate import set_gains
+
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        n = X.shape[0]
+        P = np.tile(self.base, (n, 1))
+        set_gains(P, self.names, np.repeat(X, self.k, axis=0))
+        tasks = [(P[a:a + ROWS_PER_TASK], self.dt, 1, self.n_steps)
+                 for a in range(0, P.shape[0], ROWS_PER_TASK)]
+        out: list[Any] = [None] * len(tasks)
+        if self.executor is None:
+            for i, t in enumerate(tasks):
+                out[i] = _fly_rows(t)
+        else:
+            for i, S in self.executor.map_unordered(_fly_rows, tasks):
+                out[i] = S
+        raw = np.concatenate(out)
+        self.n_flights += raw.shape[0]
+        return scenario_index(raw, self.sc, control_period=self.dt).reshape(n, self.k)
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        J = self.flights(X)
+        return aggregate_costs(J, self.aggregate)
+
+
+def aggregate_costs(J: np.ndarray, how: str) -> np.ndarray:
+    """Mean or CVaR95 (mean of the worst ceil(0.05 K)) of each row of J (n, K)."""
+    if how == "mean":
+        return J.mean(axis=1)
+    k = max(1, math.ceil(0.05 * J.shape[1] - 1e-9))
+    return np.sort(J, axis=1)[:, -k:].mean(axis=1)
+
+
+@dataclass
+class _Run:
+    U: list  # evaluated generations (unit cube), one array each
+    costs: list
+    flights: list  # cumulative flights after each generation
+
+
+def _spec(sc: Scenario) -> dict:
+    t = sc.tuning
+    d = scenario_to_dict(sc)
+    return {"scenario": sc.name,
+            "scenario_sha256": hashlib.sha256(json.dumps(d, sort_keys=True, default=str)
+                                              .encode()).hexdigest()[:16],
+            "method": t.method, "budget": t.budget, "samples": t.samples,
+            "aggregate": t.aggregate, "seed": t.seed, "popsize": t.popsize,
+            "parameters": list(t.parameters), "lower": list(t.lower), "upper": list(t.upper),
+            "scale": t.scale if isinstance(t.scale, str) else list(t.scale),
+            "validation_samples": t.validation_samples, "validate_top": t.validate_top}
+
+
+def _write(path: Path, obj) -> None:
+    from .results import write_json
+
+    write_json(path, obj)
+
+
+def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None = None,
+                dask: str | None = None, progress: Callable[[int, int], None] | None = None,
+                force: bool = False, validate: bool = True) -> dict:
+    """Tune ``sc``'s gains with ``tuning.method`` on robust scores; return the result dict
+    (also written to ``out_dir/result.json``). See the module docstring."""
+    from .optimizers import make_optimizer, restore_optimizer
+    from .parallel import make_executor
+
+    t = sc.tuning
+    space = space_of(sc)
+    spec = _spec(sc)
+    out = Path(out_dir) if out_dir is not None else None
+    state_path = out / "state.json" if out is not None else None
+    run = _Run([], [], [])
+    opt = None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        if state_path.is_file():
+            try:
+                state = json.loads(state_path.read_text())
+                if state.get("spec") != spec:
+                    if not force:
+                        raise ResultExistsError(
+                            f"{out} holds a tuning run of another spec; pass --force to "
+                            "replace it or choose another folder with --out")
+                else:
+                    opt = restore_optimizer(state["optimizer"])
+                    run = _Run([np.asarray(u, dtype=float) for u in state["U"]],
+                               [np.asarray([np.inf if c is None else c for c in cs])
+                                for cs in state["costs"]], list(state["flights"]))
+            except (ValueError, KeyError, TypeError, RuntimeError):
+                opt, run = None, _Run([], [], [])  # a corrupt state is recomputed
+    ss = np.random.SeedSequence(t.seed, spawn_key=(3,))  # the optimizer's own stream
+    if opt is None:
+        opt = make_optimizer(t.method, space.dim, rng=ss, popsize=t.popsize or None)
+    with make_executor(workers=workers, dask=dask) as ex:
+        objective = RobustObjective(sc, space.names, executor=None if workers in (None, 0, 1)
+                                    and dask is None else ex)
+        k = objective.k
+        budget_c = max(1, t.budget // k)  # candidates
+        used = sum(len(c) for c in run.costs)
+        if progress:
+            progress(used * k, budget_c * k)
+        while used < budget_c and not opt.done:
+            U = opt.ask()
+            take = min(len(U), budget_c - used)
+            costs = objective(space.to_gains(U[:take]))
+            if take == len(U):
+                opt.tell(costs)
+            run.U.append(U[:take])
+            run.costs.append(costs)
+            used += take
+            run.flights.append(used * k)
+            if state_path is not None and take == len(U):
+                _write(state_path, {"spec": spec, "optimizer": opt.checkpoint(),
+                                    "U": [u.tolist() for u in run.U],
+                                    "costs": [[None if not math.isfinite(x) else float(x)
+                                               for x in c] for c in run.costs],
+                                    "flights": run.flights})
+            if progress:
+                progress(used * k, budget_c * k)
+    allU = np.concatenate(run.U) if run.U else np.zeros((0, space.dim))
+    allc = np.concatenate(run.costs) if run.costs else np.zeros(0)
+    allc = np.where(np.isfinite(allc), allc, np.inf)
+    best_so_far = np.minimum.accumulate(np.array([c.min() for c in run.costs])) \
+        if run.costs else np.zeros(0)
+    order = np.argsort(allc, kind="stable")
+    X = space.to_gains(allU) if allU.size else allU
+    ib = int(order[0]) if order.size else None
+    result: dict[str, Any] = {
+        "spec": spec, "method": t.method, "space": space.as_dict(),
+        "flights_used": int(used * k), "candidates_evaluated": int(used),
+        "samples_per_candidate": k, "aggregate": t.aggregate,
+        "stopped_early": bool(opt.done and used < budget_c), "stop_reason": opt.stop_reason,
+        "history": {"flights": run.flights, "best_cost": best_so_far.tolist()},
+        "best_training": None if ib is None else {
+            "gains": dict(zip(space.names, X[ib].tolist(), strict=True)),
+            "cost": float(allc[ib])},
+    }
+    if validate and ib is not None:
+        result["validation"] = validate_candidates(sc, space, X, allc, order, workers=workers,
+                                                   dask=dask)
+        best = result["validation"]["chosen"]
+        result["chosen_gains"] = best["gains"]
+        result["chosen_label"] = best["label"]
+    elif ib is not None:
+        result["chosen_gains"] = result["best_training"]["gains"]
+        result["chosen_label"] = "best training"
+    result["best_gains"] = result.get("chosen_gains")
+    result["best_cost"] = None if ib is None else float(allc[ib])
+    if out is not None:
+        _write(out / "result.json", result)
+    return result
+
+
+def validate_candidates(sc: Scenario, space, X: np.ndarray, costs: np.ndarray, order,
+                        *, workers=None, dask=None) -> dict:
+    """Fly the best distinct candidates, the scenario's gains and the paper's row-1 gains on
+    the held-out samples; statistics per candidate and the chosen one."""
+    from . import montecarlo as mc
+
+    t = sc.tuning
+    picked: list[int] = []
+    for i in order:
+        if not math.isfinite(costs[i]):
+            break
+        if all(not np.allclose(X[i], X[j], rtol=1e-9, atol=0) for j in picked):
+            picked.append(int(i))
+        if len(picked) >= t.validate_top:
+            break
+    sets = [mc.GainSet(f"candidate {r + 1}", tuple(zip(space.names, X[i].tolist(),
+                                                        strict=True)))
+            for r, i in enumerate(picked)]
+    sets.append(mc.GainSet("paper row 1", tuple(PAPER_ROW1.items()), "Table 2, row 1"))
+    n = t.validation_samples if sc.uncertainty.active else 1
+    vsc = sc.replace(**{"uncertainty.seed": sc.tuning.seed}) if sc.uncertainty.active else sc
+    st = _study(vsc, n, sets, workers, dask)
+    summary = mc.summarise(st)
+    rows = []
+    for label, e in summary["gain_sets"].items():
+        js = st.tables[label]["j"]
+        rows.append({
+            "label": label, "gains": {k: v for k, v in e["gains"].items()},
+            "training_cost": (float(costs[picked[int(label.split()[1]) - 1]])
+                              if label.startswith("candidate") else None),
+            "mean": float(np.mean(js)), "cvar95": mc.cvar(js),
+            "success_rate": e["success_rate"], "success_interval95": e["success_interval95"],
+            "diverged": e["diverged"], "settled_rate": e["settled_rate"],
+            "terms": {k: float(np.mean(st.tables[label][f"index_{k}"]))
+                      for k in ("track", "settle", "limits", "energy")},
+            "settling_z_p95_s": e["metrics"]["settling_z_s"]["p95"],
+            "worst_sample": e["metrics"]["j"]["worst_sample"]})
+    key = "mean" if t.aggregate == "mean" else "cvar95"
+    cands = [r for r in rows if r["label"].startswith("candidate")]
+    chosen = min(cands, key=lambda r: (r[key], r["label"]))
+    return {"samples": n, "stream": STREAM_VALID, "seed": sc.tuning.seed,
+            "aggregate": key, "candidates": rows, "chosen": chosen}
+
+
+def _study(sc: Scenario, n: int, sets, workers, dask):
+    """run_study on the validation stream (a thin wrapper so the stream is explicit)."""
+    from . import montecarlo as mc
+
+    return mc.run_study(sc, n, seed=sc.uncertainty.seed, gain_sets=sets, record=0,
+                        workers=workers, dask=dask, stream=STREAM_VALID)
+
+
+def check_method(method: Any) -> str:
+    """Validate a method name (ConfigError naming tuning.method)."""
+    from .optimizers import METHODS
+
+    if method not in METHODS:
+        raise ConfigError("tuning.method", method, f"must be one of {', '.join(METHODS)}")
+    return method

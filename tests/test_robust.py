@@ -1,0 +1,111 @@
+"""Robust tuning (issue 10): the well-posed index ranks controllers sensibly, robust scores
+are means of single flights, validation is held out, results survive resume and workers."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from adaptquad.errors import ConfigError
+from adaptquad.objective import ScenarioObjective
+from adaptquad.performance import scenario_index, tracking_index
+from adaptquad.robust import STREAM_VALID, RobustObjective, tune_robust
+from adaptquad.scenario import load_scenario
+from adaptquad.simulate import simulate
+from adaptquad.uncertainty import STREAM_TRAIN, uniforms
+
+
+def test_tracking_index_ranks_controllers_on_sim3():
+    """No control and the paper-PSO's degenerate corners < the paper's row-1 gains < gains
+    the tuner finds (measured: J = 119.7, 16.1, 16.1, 1.365, 0.444)."""
+    sc = load_scenario("sim3").replace(**{"cost.form": "tracking"})
+    obj = ScenarioObjective(sc, ["lambda", "gamma1", "k_d"])
+    X = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0], [250.0, 0.0, 0.0],
+                  [0.8193, 0.3193, 0.5686], [5.2, 0.01, 2.4]])
+    J = obj(X)
+    assert np.all(np.isfinite(J))
+    assert min(J[0], J[1], J[2]) > J[3] > J[4]
+    assert J[0] > 50 and J[3] / J[4] > 2
+    # the paper's J (eqs. 26-31) gets it backwards: no control beats the paper's gains
+    paper = ScenarioObjective(load_scenario("sim3"), ["lambda", "gamma1", "k_d"])(X[[0, 3]])
+    assert paper[0] < paper[1]
+
+
+def test_tracking_terms_and_divergence_penalty():
+    sc = load_scenario("sim3").replace(**{"cost.form": "tracking",
+                                          "simulation.duration_s": 2.0})
+    r = simulate(sc)
+    t = tracking_index(r.summary.raw, sc)
+    assert 0 < t["settle"][0] <= 1 and t["penalty"][0] == 0
+    assert t["energy"][0] == pytest.approx(1.0, rel=0.2)  # about hovering
+    assert scenario_index(r.summary.raw, sc)[0] == pytest.approx(t["j"][0])
+    bad = simulate(sc, gains={"lambda": 500.0, "gamma1": 500.0, "k_d": 500.0})
+    tb = tracking_index(bad.summary.raw, sc)
+    assert np.isfinite(tb["j"][0]) and tb["j"][0] > 10 * t["j"][0]
+
+
+def _tiny(**sets):
+    base = {"simulation.duration_s": 1.0, "tuning.budget": 96, "tuning.samples": 4,
+            "tuning.validation_samples": 8, "tuning.validate_top": 2}
+    return load_scenario("sim3-uncertain").replace(**{**base, **sets})
+
+
+def test_robust_score_is_the_mean_of_single_flights():
+    sc = _tiny()
+    obj = RobustObjective(sc, ["lambda", "gamma1", "k_d"])
+    x = np.array([[2.0, 0.05, 3.0], [0.8193, 0.3193, 0.5686]])
+    got = obj(x)
+    for c in range(2):
+        singles = []
+        for k in range(4):
+            # training sample k of stream 1 flown alone through the public API
+            P = obj.base[k:k + 1].copy()
+            from adaptquad.simulate import set_gains, simulate_batch
+
+            set_gains(P, ["lambda", "gamma1", "k_d"], x[c:c + 1])
+            S = simulate_batch(P, sc, dt=sc.tuning.dt_s, control_period=sc.tuning.dt_s)
+            singles.append(scenario_index(S.raw, sc)[0])
+        assert got[c] == pytest.approx(np.mean(singles), rel=1e-14)
+
+
+def test_validation_samples_disjoint_from_training():
+    a = uniforms(0, np.arange(256), STREAM_TRAIN)
+    b = uniforms(0, np.arange(1000), STREAM_VALID)
+    assert not np.isin(a.ravel(), b.ravel()).any()
+
+
+def test_tune_resume_and_workers_identical(tmp_path):
+    sc = _tiny()
+    full = tune_robust(sc, tmp_path / "a")
+    two = tune_robust(sc, tmp_path / "b", workers=2)
+    assert json.dumps(full, sort_keys=True) == json.dumps(two, sort_keys=True)
+    # interrupted (Ctrl-C) after part of the budget, then rerun: it resumes from state.json
+
+    def stop(done, total):
+        if done >= 48:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        tune_robust(sc, tmp_path / "c", progress=stop)
+    assert (tmp_path / "c" / "state.json").is_file()
+    assert not (tmp_path / "c" / "result.json").exists()
+    resumed = tune_robust(sc, tmp_path / "c")
+    assert json.dumps(resumed, sort_keys=True) == json.dumps(full, sort_keys=True)
+    assert full["validation"]["stream"] == STREAM_VALID
+    labels = [c["label"] for c in full["validation"]["candidates"]]
+    assert "paper row 1" in labels and "scenario" in labels
+    assert full["chosen_gains"] == full["validation"]["chosen"]["gains"]
+
+
+@pytest.mark.parametrize("key, value", [("tuning.method", "sgd"), ("tuning.scale", "cubic"),
+                                        ("tuning.budget", 0), ("tuning.aggregate", "max"),
+                                        ("tuning.samples", -1), ("tuning.scale",
+                                                                 ["log", "log"])])
+def test_bad_tuning_settings(key, value):
+    with pytest.raises(ConfigError, match=key.split(".")[1]):
+        load_scenario("sim3-uncertain").replace(**{key: value})
+    # log scale needs a positive box
+    with pytest.raises(ConfigError, match="tuning.lower"):
+        load_scenario("sim3-uncertain").replace(**{"tuning.lower": [0.0, 0.01, 0.01]})
