@@ -178,7 +178,7 @@ def test_quiet_prints_nothing_on_stdout(tmp_path, capsys):
 def test_keyboard_interrupt_returns_130(tmp_path, monkeypatch, capsys):
     import adaptquad.simulate
 
-    def boom(sc):
+    def boom(sc, **kwargs):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(adaptquad.simulate, "simulate", boom)

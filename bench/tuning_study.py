@@ -1,0 +1,87 @@
+"""Tuning methods at equal flight budget on a scenario (issue 10, item 7).
+
+    python bench/tuning_study.py [--scenario sim3-uncertain] [--budget 15000] [--seeds 3]
+                                 [--methods cmaes,de,spso,random,paper-pso]
+                                 [--validation 300] [--out bench/tuning_study_results.json]
+
+Each (method, seed) is one ``tune_robust`` run with ``tuning.seed = seed`` (the training
+samples depend on the seed too), the best ``validate_top = 3`` candidates validated on
+``--validation`` held-out samples. Reports per method the median and IQR over seeds of the best
+training score at fractions of the budget and of the chosen gains' validated mean and CVaR95.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="sim3-uncertain")
+    ap.add_argument("--budget", type=int, default=15_000)
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--methods", default="cmaes,de,spso,random,paper-pso")
+    ap.add_argument("--validation", type=int, default=300)
+    ap.add_argument("--out", default="bench/tuning_study_results.json")
+    a = ap.parse_args(argv)
+
+    from adaptquad.robust import tune_robust
+    from adaptquad.scenario import load_scenario
+
+    base = load_scenario(a.scenario)
+    runs = []
+    for method in a.methods.split(","):
+        for seed in range(a.seeds):
+            sc = base.replace(**{"tuning.method": method, "tuning.seed": seed,
+                                 "tuning.budget": a.budget, "tuning.validate_top": 3,
+                                 "tuning.validation_samples": a.validation})
+            t0 = time.perf_counter()
+            r = tune_robust(sc)
+            wall = time.perf_counter() - t0
+            ch = r["validation"]["chosen"]
+            paper = next(c for c in r["validation"]["candidates"] if c["label"] == "paper row 1")
+            runs.append({"method": method, "seed": seed, "wall_s": wall,
+                         "flights": r["flights_used"], "history": r["history"],
+                         "best_training": r["best_cost"], "chosen_gains": ch["gains"],
+                         "validated_mean": ch["mean"], "validated_cvar95": ch["cvar95"],
+                         "validated_success": ch["success_rate"], "diverged": ch["diverged"],
+                         "paper_mean": paper["mean"], "paper_cvar95": paper["cvar95"]})
+            print(f"{method:>9} seed {seed}: {wall:6.1f} s, training {r['best_cost']:.4g}, "
+                  f"validated mean {ch['mean']:.4g} CVaR95 {ch['cvar95']:.4g} success "
+                  f"{100 * ch['success_rate']:.1f} % ({ch['gains']})", flush=True)
+    table = {}
+    for method in a.methods.split(","):
+        rs = [r for r in runs if r["method"] == method]
+
+        def q(key, rs=rs):
+            v = np.array([r[key] for r in rs])
+            return [float(np.median(v)), float(np.percentile(v, 25)), float(np.percentile(v, 75))]
+
+        at = {}
+        for frac in (0.1, 0.25, 0.5, 1.0):
+            vals = []
+            for r in rs:
+                f = np.array(r["history"]["flights"])
+                b = np.array(r["history"]["best_cost"])
+                k = np.searchsorted(f, frac * a.budget, side="right") - 1
+                vals.append(float(b[k]) if k >= 0 else float("nan"))
+            at[str(frac)] = [float(np.median(vals)), float(np.percentile(vals, 25)),
+                             float(np.percentile(vals, 75))]
+        table[method] = {"training_at_budget_fraction": at,
+                         "validated_mean": q("validated_mean"),
+                         "validated_cvar95": q("validated_cvar95"),
+                         "validated_success": q("validated_success"), "wall_s": q("wall_s")}
+    out = {"scenario": a.scenario, "budget": a.budget, "seeds": a.seeds,
+           "validation_samples": a.validation, "table": table, "runs": runs}
+    with open(a.out, "w") as fh:
+        json.dump(out, fh, indent=1)
+    print(json.dumps(table, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
