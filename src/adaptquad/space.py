@@ -244,4 +244,3 @@ class SearchSpace:
         if v.ndim != 1:
             raise ConfigError("gains", v.shape, f"must be one point of shape ({self.dim},)")
         return {n: float(g) for n, g in zip(self._names, v, strict=True)}
-
