@@ -259,7 +259,7 @@ def test_cli_study_then_replay_worst(capsys, tmp_path):
                                     "--seed", "3", "--out", str(rep), *FASTMC])
     assert code == 0, err
     m = json.loads((rep / "metrics.json").read_text())
-    assert m["cost"]["j"] == summary["gain_sets"]["scenario"]["metrics"]["j"]["worst"]
+    assert m["index"]["j"] == summary["gain_sets"]["scenario"]["metrics"]["j"]["worst"]
     # a finished folder is not overwritten without --force
     code, _, err = _cli(capsys, ["montecarlo", "sim3-uncertain", "--samples", "40", "--out",
                                  str(out), *FASTMC])

@@ -208,6 +208,10 @@ def flight_metrics(result, windows: dict[str, tuple[float, float]] | None = None
             "total": _f(S[K.S_SIVCL] + S[K.S_SST] + S[K.S_SLRS]), "j": _f(S[K.S_J]),
             "weights": {"a": _fl(sc.cost.a), "b": _fl(sc.cost.b), "c": _fl(sc.cost.c)},
             "norms": _fl(sc.cost.norms())}
+    ti = tracking_index(S[None, :], sc, tc)
+    index = {"form": sc.cost.form, "j": _f(scenario_index(S[None, :], sc, tc)[0]),
+             "tracking_terms": {k: _f(ti[k][0]) for k in ("track", "settle", "limits",
+                                                          "energy", "penalty")}}
     ahat = S[K.S_Y + K.Y_AHAT:K.S_Y + K.Y_AHAT + 4]
     a_true = result.true_params[-1] if len(result.t) else sc.true_params
     observer = None
@@ -226,6 +230,7 @@ def flight_metrics(result, windows: dict[str, tuple[float, float]] | None = None
         "outputs": outputs,
         "rotors": rotors,
         "cost": cost,
+        "index": index,
         "estimates_final": {p: _f(x) for p, x in zip(PARAMS, ahat, strict=True)},
         "true_params_final": {p: _f(x) for p, x in zip(PARAMS, a_true, strict=True)},
         "observer": observer,

@@ -50,10 +50,13 @@ class Budget:
     particles: int = 8
     iterations: int = 100
     robust_samples: int = 1000  # Monte-Carlo samples of the robustness section
+    tune_budget: int = 30_000  # flights per method in "Tuning beyond the paper"
+    tune_validation: int = 1000
 
 
 PAPER_BUDGET = Budget()
-QUICK_BUDGET = Budget(subregions=2, particles=8, iterations=15)
+QUICK_BUDGET = Budget(subregions=2, particles=8, iterations=15, tune_budget=3000,
+                      tune_validation=300)
 
 
 def _fmt(x, digits=4) -> str:
@@ -147,7 +150,7 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)
     budget = budget or (QUICK_BUDGET if quick else PAPER_BUDGET)
-    bar = _Progress(total=8 + 2 * len(settings), enabled=progress)
+    bar = _Progress(total=9 + 2 * len(settings), enabled=progress)
     started = time.time()
     sections: list[str] = []
     try:
@@ -299,6 +302,72 @@ def _robustness_section(out: Path, figdir: Path, n: int) -> str:
               "![ECDF](figures/robustness_ecdf.png)", "",
               "![envelopes](figures/robustness_envelopes.png)"]
     return "\n".join(lines)
+
+
+TUNING_METHODS = ("cmaes", "de", "spso", "random", "paper-pso")
+
+
+def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
+    """Robust tuning on sim3-uncertain: every method at the same flight budget, validated on
+    the same held-out samples, against the paper's row-1 gains."""
+    from .robust import tune_robust
+
+    base = _load("sim3-uncertain").replace(**{"tuning.budget": budget.tune_budget,
+                                              "tuning.validation_samples":
+                                                  budget.tune_validation})
+    rows, hist = [], {}
+    paper = None
+    for m in TUNING_METHODS:
+        r = tune_robust(base.replace(**{"tuning.method": m}), out / "tuning" / m)
+        ch = r["validation"]["chosen"]
+        paper = next(c for c in r["validation"]["candidates"] if c["label"] == "paper row 1")
+        rows.append((m, r, ch))
+        hist[m] = r["history"]
+    _plot_histories(hist, figdir / "tuning_history.png")
+    t = base.tuning
+    lines = ["## Tuning beyond the paper", "",
+             f"`adaptquad tune sim3-uncertain --method M --budget {budget.tune_budget}` for "
+             f"each method: the gains (Lambda, Gamma1, K_D) on a log scale in "
+             f"[{t.lower[0]:g}, {t.upper[0]:g}]^3, each candidate scored by the mean of the "
+             f"tracking index (docs/tuning.md) over {t.samples} training samples of the "
+             f"uncertainty (stream 1), the best {t.validate_top} validated on "
+             f"{budget.tune_validation} held-out samples (stream 2), all on the same samples.", "",
+             "| method | flights | validated mean J | CVaR95 | success | diverged | chosen "
+             "gains (Lambda, Gamma1, K_D) |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for m, r, ch in rows:
+        g = ch["gains"]
+        lines.append(f"| {m} | {r['flights_used']} | {_fmt(ch['mean'])} | "
+                     f"{_fmt(ch['cvar95'])} | {100 * ch['success_rate']:.1f} % | "
+                     f"{ch['diverged']} | {_fmt(g['lambda'])}, {_fmt(g['gamma1'])}, "
+                     f"{_fmt(g['k_d'])} |")
+    lines.append(f"| paper's row-1 gains | - | {_fmt(paper['mean'])} | {_fmt(paper['cvar95'])} "
+                 f"| {100 * paper['success_rate']:.1f} % | {paper['diverged']} | 0.8193, "
+                 "0.3193, 0.5686 |")
+    lines += ["", "Success (complete, all four outputs inside the 0.01 m / 0.01 rad band at the "
+              "end) is bounded by physics here: in about 9 % of the samples the drawn mass, "
+              "thrust coefficient and disturbance amplitude ask for more upward acceleration "
+              "than the rotors can give at 279 rad/s, so no controller holds z within 1 cm "
+              "(docs/tuning.md).", "", "![history](figures/tuning_history.png)"]
+    return "\n".join(lines)
+
+
+def _plot_histories(hist: dict, path: Path) -> None:
+    from matplotlib.figure import Figure
+
+    from . import plots
+
+    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    for m, h in hist.items():
+        if h["flights"]:
+            ax.step(h["flights"], h["best_cost"], where="post", label=m)
+    ax.set_xlabel("flights")
+    ax.set_ylabel("best training score (mean J)")
+    ax.set_yscale("log")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.suptitle("Best-so-far against flights, sim3-uncertain")
+    plots.save_figure(fig, path)
 
 
 def _fig7(res, figdir: Path, plots) -> None:
