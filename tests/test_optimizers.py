@@ -581,9 +581,10 @@ def test_bad_settings_raise_config_error_naming_the_field(method, kwargs, field)
 
 
 def test_bad_dimension_and_budget():
-    with pytest.raises(ConfigError) as e:
-        make_optimizer("spso", 0, rng=0)
-    assert e.value.field == "tuning.dim"
+    for method, dim in [("spso", 0), ("de", 1.5), ("cmaes", 1)]:
+        with pytest.raises(ConfigError) as e:
+            make_optimizer(method, dim, rng=0)
+        assert e.value.field == "tuning.dim"
     with pytest.raises(ConfigError) as e:
         run_optimizer(make_optimizer("spso", 2, rng=0), bowl, 0)
     assert e.value.field == "tuning.budget"

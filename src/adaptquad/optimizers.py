@@ -70,10 +70,16 @@ DE as ask/tell
     wrapper hands it an objective that answers from a queue of told cost batches and, when the
     queue is empty, records the batch it was asked for and aborts the generation. ``ask``
     runs one generation on a deep copy of the solver until that abort, which yields exactly
-    the trial population SciPy would evaluate; ``tell`` queues the costs and replays the
-    generation on the real solver, which now completes (the replay checks that the batch is
-    bit-identical to the one asked). No thread, no re-implementation: selection, mutation,
-    bound handling and convergence are SciPy's code.
+    the points SciPy would evaluate next; ``tell`` queues the costs and replays the
+    generation on the real solver, which completes as soon as the queue holds all the batches
+    it needs (the first ``__next__`` evaluates the initial population and the first trial
+    population, so it completes on the second ``tell``; the replay checks that every batch is
+    bit-identical to the one asked). No thread, no re-implementation: initialisation,
+    selection, mutation, bound handling and convergence are SciPy's code, and a run is bit for
+    bit the run of ``scipy.optimize.differential_evolution`` with the same settings and seed
+    (tested). The price is a dependency on SciPy's private module
+    ``scipy.optimize._differentialevolution``; a change there shows up as a failing test or a
+    checkpoint digest mismatch, not as a silently different optimizer.
 
 Resume
     Two mechanisms, giving the same continuation bit for bit:
@@ -249,7 +255,7 @@ class Optimizer:
         self.popsize = popsize
         self._seed = seed_sequence(rng)
         self._options = options  # normalised, JSON-serialisable: used by checkpoint()
-        self._requested_popsize: int | None = None
+        self._requested_popsize = popsize  # as asked (DE rounds it), for checkpoint()
         self._pending: np.ndarray | None = None  # what the caller evaluates (clipped)
         self._pending_raw: Any = None  # what the method produced (told back to it)
         self._best_x: np.ndarray | None = None
@@ -670,6 +676,8 @@ class CMAES(Optimizer):
         }
 
     def __init__(self, dim: int, *, rng: Any, popsize: int, options: dict[str, Any]):
+        if dim < 2:  # cma 4.x fails in its first tell in 1-D with bounds
+            raise ConfigError("tuning.dim", dim, "cmaes needs at least 2 dimensions")
         super().__init__(dim, rng, popsize, options)
         x0 = options["x0"]
         if x0 is not None and (len(x0) != dim or not all(0.0 <= v <= 1.0 for v in x0)):
@@ -1038,9 +1046,7 @@ def make_optimizer(
     requested = _int_option("tuning.popsize", popsize, _MIN_POPSIZE[method], allow_none=True)
     opts = cls.normalise_options({**cls.defaults, **options})
     n = requested if requested is not None else cls.default_popsize(dim)
-    opt = cls(dim, rng=rng, popsize=n, options=opts)
-    opt._requested_popsize = requested
-    return opt
+    return cls(dim, rng=rng, popsize=n, options=opts)
 
 
 def restore_optimizer(state: Mapping[str, Any], *, verify: bool = True) -> Optimizer:
