@@ -226,7 +226,18 @@ _TUNING_FLAGS = ("subregions", "particles", "iterations", "seed", "method", "bud
 
 
 def _gains_text(g: dict) -> str:
-    return ", ".join(f"{k} = {v:.4g}" for k, v in g.items())
+    """``lambda = 0.8, ...``; per-channel gains equal on all four channels shown once."""
+    groups: dict[str, list] = {}
+    for k, v in g.items():
+        groups.setdefault(k.partition(".")[0], []).append((k, v))
+    parts = []
+    for base, items in groups.items():
+        vals = {v for _, v in items}
+        if len(items) == 4 and len(vals) == 1 and all("." in k for k, _ in items):
+            parts.append(f"{base} = {items[0][1]:.4g}")
+        else:
+            parts += [f"{k} = {v:.4g}" for k, v in items]
+    return ", ".join(parts)
 
 
 def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
