@@ -365,6 +365,11 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--force", action="store_true",
                         help="overwrite results already in the output folder")
 
+    def executor_args(sp):
+        ex = sp.add_mutually_exclusive_group()
+        ex.add_argument("--workers", type=int, metavar="N", help="local worker processes")
+        ex.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address")
+
     sp = sub.add_parser("simulate", parents=[quiet], help="run a scenario's flight(s)",
                         description="Run the flight of a scenario, or each of its variants "
                         "(each into its own sub-folder), and write the result folder(s). "
@@ -391,9 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a tune result.json or a TOML file of gains (repeatable)")
     sp.add_argument("--record", type=int, default=200, metavar="N",
                     help="record the first N samples for the envelope figure (default 200)")
-    ex = sp.add_mutually_exclusive_group()
-    ex.add_argument("--workers", type=int, metavar="N", help="local worker processes")
-    ex.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address")
+    executor_args(sp)
 
     sp = sub.add_parser("tune", parents=[quiet], help="tune the gains",
                         description="Search the gains over the scenario's [tuning] space with "
@@ -412,9 +415,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="cmaes | de | spso | random | paper-pso (tuning.method)")
     sp.add_argument("--budget", type=int, metavar="FLIGHTS",
                     help="flights to spend (tuning.budget; robust tuning)")
-    ex = sp.add_mutually_exclusive_group()
-    ex.add_argument("--workers", type=int, metavar="N", help="local worker processes")
-    ex.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address")
+    executor_args(sp)
 
     sp = sub.add_parser("reproduce", parents=[quiet], help="reproduce the paper's results",
                         description="Run the paper's simulations and tuning and write figures, "
