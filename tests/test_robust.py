@@ -19,7 +19,8 @@ from adaptquad.uncertainty import STREAM_TRAIN, uniforms
 
 def test_tracking_index_ranks_controllers_on_sim3():
     """No control and the paper-PSO's degenerate corners < the paper's row-1 gains < gains
-    the tuner finds (measured: J = 119.7, 16.1, 16.1, 1.365, 0.444)."""
+    the tuner finds (measured: J = 10.0, 9.43, 9.31, 1.025, 0.440; raw sums before the soft
+    saturation at cost.penalty = 10: 120, 16.1, 16.1, 1.03, 0.44)."""
     sc = load_scenario("sim3").replace(**{"cost.form": "tracking"})
     obj = ScenarioObjective(sc, ["lambda", "gamma1", "k_d"])
     X = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0], [250.0, 0.0, 0.0],
@@ -27,7 +28,9 @@ def test_tracking_index_ranks_controllers_on_sim3():
     J = obj(X)
     assert np.all(np.isfinite(J))
     assert min(J[0], J[1], J[2]) > J[3] > J[4]
-    assert J[0] > 50 and J[3] / J[4] > 2
+    assert J[0] > 9.9 and J[3] / J[4] > 2  # J < 10 = cost.penalty for a completed flight
+    raw = tracking_index(obj.evaluate(X[[0, 3]]).raw, sc)["raw"]
+    assert raw[0] > 50 * raw[1]
     # the paper's J (eqs. 26-31) gets it backwards: no control beats the paper's gains
     paper = ScenarioObjective(load_scenario("sim3"), ["lambda", "gamma1", "k_d"])(X[[0, 3]])
     assert paper[0] < paper[1]
@@ -43,7 +46,12 @@ def test_tracking_terms_and_divergence_penalty():
     assert scenario_index(r.summary.raw, sc)[0] == pytest.approx(t["j"][0])
     bad = simulate(sc, gains={"lambda": 500.0, "gamma1": 500.0, "k_d": 500.0})
     tb = tracking_index(bad.summary.raw, sc)
-    assert np.isfinite(tb["j"][0]) and tb["j"][0] > 10 * t["j"][0]
+    assert np.isfinite(tb["j"][0]) and tb["j"][0] > 5 * t["j"][0]
+    assert tb["raw"][0] > 1e3 * t["raw"][0]
+    # a diverged flight costs at least the penalty, more than any completed flight
+    div = simulate(sc.replace(**{"limits.max_angle_deg": 5.0}))
+    td = tracking_index(div.summary.raw, sc)
+    assert div.status == "diverged" and td["j"][0] > sc.cost.penalty >= tb["j"][0]
 
 
 def _tiny(**sets):
@@ -109,3 +117,28 @@ def test_bad_tuning_settings(key, value):
     # log scale needs a positive box
     with pytest.raises(ConfigError, match="tuning.lower"):
         load_scenario("sim3-uncertain").replace(**{"tuning.lower": [0.0, 0.01, 0.01]})
+
+
+def test_design_parameters_equal_the_scenario_settings():
+    """Searching observer.pole / observer.model / adaptation.antiwindup writes the same kernel
+    row as setting them in the scenario."""
+    from adaptquad.simulate import build_params, design_choice, set_design
+
+    sc = load_scenario("sim3-uncertain")
+    P = build_params(sc)[None, :].copy()
+    set_design(P, sc, ["lambda", "observer.pole", "observer.model", "adaptation.antiwindup"],
+               [[2.0, 4.5, 0.1, 0.6]])
+    assert design_choice("observer.model", 0.1) == "nominal"
+    assert design_choice("adaptation.antiwindup", 0.6) == "projection"
+    assert design_choice("adaptation.antiwindup", 1.0) == "both"
+    ref = build_params(sc.replace(**{"gains.lambda": 2.0, "observer.poles": [-4.5, -4.5],
+                                     "observer.model": "nominal",
+                                     "adaptation.antiwindup": "projection"}))
+    assert np.array_equal(P[0], ref)
+
+
+def test_overlapping_parameters_refused():
+    with pytest.raises(ConfigError, match="overlaps"):
+        load_scenario("sim3-uncertain").replace(**{
+            "tuning.parameters": ["lambda", "lambda.z"], "tuning.lower": [0.1, 0.1],
+            "tuning.upper": [1.0, 1.0], "tuning.scale": "log"})

@@ -65,7 +65,10 @@ class GainSet:
 
 
 def _gain_names() -> set[str]:
-    return set(GAIN_NAMES) | {f"{g}.{o}" for g in GAIN_NAMES for o in OUTPUTS}
+    from .simulate import DESIGN_PARAMETERS
+
+    return (set(GAIN_NAMES) | {f"{g}.{o}" for g in GAIN_NAMES for o in OUTPUTS}
+            | set(DESIGN_PARAMETERS))
 
 
 def _check_gains(field_name: str, gains: dict) -> tuple:
@@ -76,7 +79,8 @@ def _check_gains(field_name: str, gains: dict) -> tuple:
     for k, v in gains.items():
         if k not in allowed:
             raise ConfigError(f"{field_name}: {k}", v, "unknown gain; allowed: lambda, gamma1, "
-                              "k_d, gamma2, or gain.output (e.g. gamma1.phi)")
+                              "k_d, gamma2, gain.output (e.g. gamma1.phi), observer.pole, "
+                              "observer.model, adaptation.antiwindup")
         vals = v if isinstance(v, list) else [v]
         if len(vals) == 4 and "." not in k:
             for i, x in enumerate(vals):
@@ -256,14 +260,14 @@ def _decimation(sc: Scenario, points: int = 400) -> int:
 def _fly_chunk(task):
     """Worker task: fly samples [start, stop) with one gain set; return (raw, recorded)."""
     from .kernels.flight import empty_outputs, fly_batch
-    from .simulate import set_gains
+    from .simulate import set_design
 
     sc, seed, gains, start, stop, recorded, stream = task
     sim = sc.simulation
     P, _ = sample_rows(sc, np.arange(start, stop), seed, stream)
     if gains:
         names = [k for k, _ in gains]
-        set_gains(P, names, np.array([[v for _, v in gains]] * P.shape[0]))
+        set_design(P, sc, names, np.array([[v for _, v in gains]] * P.shape[0]))
     every = _decimation(sc) if recorded else 1
     n_ctrl = -(-sim.n_steps // sim.ratio)
     n_rec = -(-n_ctrl // every) if recorded else 0

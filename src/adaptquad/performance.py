@@ -284,8 +284,9 @@ def tracking_index(raw: np.ndarray, sc: Scenario, control_period: float | None =
     * ``energy`` = sum over the rotors of LRC_r / (4 w_hover^2 T): the rotor energy (eq. 30)
       relative to hovering for the whole flight (about 1 for any flight that stays up).
 
-    J = w_track track + w_settle settle + w_limits limits + w_energy energy + ``penalty``
-    (2 - t_div / T) if the flight diverged (finite; an earlier divergence costs more). A
+    raw = w_track track + w_settle settle + w_limits limits + w_energy energy, softly saturated
+    at P = ``cost.penalty``: J = P tanh(raw / P) (+ P (2 - t_div / T) if the flight diverged:
+    finite, worse than any completed flight, an earlier divergence costs more). A
     controller that does nothing never settles (settle = 1) and accumulates the whole error
     (track >> 1), so it ranks below any controller that flies, unlike the paper's J (docs).
     """
@@ -311,10 +312,15 @@ def tracking_index(raw: np.ndarray, sc: Scenario, control_period: float | None =
     with np.errstate(over="ignore", invalid="ignore"):
         j = c.w_track * track + c.w_settle * settle_t + c.w_limits * limits \
             + c.w_energy * energy
-    j = np.where(np.isfinite(j), j, 1e6)  # an overflowing flight diverged
-    penalty = np.where(diverged, c.penalty * (2.0 - t_end / T), 0.0)
+    raw_j = np.where(np.isfinite(j), j, np.inf)  # an overflowing flight diverged
+    # soft saturation at the penalty: monotone (rankings kept), ~ j for j << penalty, < penalty
+    # always, so any divergence (>= penalty) ranks below every completed flight and a few
+    # flights that fall out of the sky cannot swamp the mean of a robust score
+    p = c.penalty
+    sat = p * np.tanh(raw_j / p) if p > 0 else np.minimum(raw_j, 1e6)
+    penalty = np.where(diverged, p * (2.0 - t_end / T), 0.0)
     return {"track": track, "settle": settle_t, "limits": limits, "energy": energy,
-            "penalty": penalty, "j": np.minimum(j, 1e6) + penalty}
+            "raw": raw_j, "penalty": penalty, "j": sat + penalty}
 
 
 def scenario_index(raw: np.ndarray, sc: Scenario, control_period: float | None = None,

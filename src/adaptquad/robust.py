@@ -101,12 +101,12 @@ class RobustObjective:
     def flights(self, X: np.ndarray) -> np.ndarray:
         """Index of every (candidate, training sample): shape (n, K)."""
         from .performance import scenario_index
-        from .simulate import set_gains
+        from .simulate import set_design
 
         X = np.atleast_2d(np.asarray(X, dtype=float))
         n = X.shape[0]
         P = np.tile(self.base, (n, 1))
-        set_gains(P, self.names, np.repeat(X, self.k, axis=0))
+        set_design(P, self.sc, self.names, np.repeat(X, self.k, axis=0))
         tasks = [(P[a:a + ROWS_PER_TASK], self.dt, 1, self.n_steps)
                  for a in range(0, P.shape[0], ROWS_PER_TASK)]
         out: list[Any] = [None] * len(tasks)

@@ -513,11 +513,19 @@ class Tuning:
         if not isinstance(params, list | tuple) or not params:
             raise ConfigError("tuning.parameters", params, "must be a non-empty list of names")
         allowed = [f"{g}" for g in GAIN_NAMES] + [f"{g}.{i}" for g in GAIN_NAMES for i in OUTPUTS]
+        allowed += ["observer.pole", "observer.model", "adaptation.antiwindup"]
         for p in params:
             if p not in allowed:
                 raise ConfigError("tuning.parameters", p,
-                                  "each must be a gain name (lambda, gamma1, k_d, gamma2) or "
-                                  "gain.output (e.g. gamma1.phi)")
+                                  "each must be a gain name (lambda, gamma1, k_d, gamma2), "
+                                  "gain.output (e.g. gamma1.phi), observer.pole, "
+                                  "observer.model or adaptation.antiwindup")
+        if len(set(params)) != len(params):
+            raise ConfigError("tuning.parameters", list(params), "names must be distinct")
+        for g in GAIN_NAMES:
+            if g in params and any(p.startswith(g + ".") for p in params):
+                raise ConfigError("tuning.parameters", list(params),
+                                  f"'{g}' (all channels) overlaps '{g}.<output>'")
         object.__setattr__(self, "parameters", tuple(params))
         for n in ("lower", "upper"):
             v = getattr(self, n)

@@ -8,6 +8,7 @@ A flight that diverges is a result with a status, never an exception.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -81,10 +82,7 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
         Lv = obs.gain_matrix(A, C)
     else:
         Lv = np.zeros((8, 4))
-    P[K.P_LV:K.P_LV + 32] = Lv.ravel()
-    P[K.P_AMLC:K.P_AMLC + 64] = (A - Lv @ C).ravel()
-    P[K.P_ALV:K.P_ALV + 32] = (A @ Lv).ravel()
-    P[K.P_CLV:K.P_CLV + 16] = (C @ Lv).ravel()
+    _write_observer(P[None, :], np.array([True]), Lv, A, C)
     P[K.P_OBS_BLOCK] = 1.0 if _is_block(A, C, Lv) else 0.0
     cost = sc.cost
     P[K.P_WA:K.P_WA + 4] = cost.a
@@ -119,6 +117,56 @@ def _is_block(A: np.ndarray, C: np.ndarray, Lv: np.ndarray) -> bool:
         cmask[i, 2 * i:2 * i + 2] = True
         lmask[2 * i:2 * i + 2, i] = True
     return bool(np.all(A[~mask] == 0) and np.all(C[~cmask] == 0) and np.all(Lv[~lmask] == 0))
+
+
+# design parameters a tuner may search beside the gains (adaptquad.robust): a continuous
+# observer pole and two categorical choices, a value v in [0, 1] picking choices[floor(n v)]
+DESIGN_CHOICES = {"adaptation.antiwindup": tuple(ANTIWINDUP),
+                  "observer.model": ("nominal", "estimate")}
+DESIGN_PARAMETERS = ("observer.pole", *DESIGN_CHOICES)
+
+
+def design_choice(name: str, v: float) -> str:
+    """The categorical value a search coordinate v in [0, 1] stands for."""
+    ch = DESIGN_CHOICES[name]
+    return ch[min(len(ch) - 1, max(0, int(float(v) * len(ch))))]
+
+
+def set_design(P: np.ndarray, sc: Scenario, names, values) -> None:
+    """Write gains and design parameters (:data:`DESIGN_PARAMETERS`) into rows in place.
+
+    ``observer.pole`` = p > 0 places both error poles of every exosystem block at -p (the
+    two-gain structure, errata 8; needs ``observer.structure = "two-gain"``).
+    """
+    P = np.atleast_2d(P)
+    values = np.atleast_2d(np.asarray(values, dtype=float))
+    gains = [j for j, n in enumerate(names) if n not in DESIGN_PARAMETERS]
+    if gains:
+        set_gains(P, [names[j] for j in gains], values[:, gains])
+    for j, name in enumerate(names):
+        if name == "adaptation.antiwindup":
+            P[:, K.P_AW_MODE] = [ANTIWINDUP[design_choice(name, v)] for v in values[:, j]]
+        elif name == "observer.model":
+            P[:, K.P_OBS_MODEL] = [MODELS[design_choice(name, v)] for v in values[:, j]]
+        elif name == "observer.pole":
+            if not sc.observer.enabled or sc.observer.structure != "two-gain":
+                from .errors import ConfigError
+
+                raise ConfigError("tuning.parameters", name, "observer.pole needs the observer "
+                                  "on with observer.structure = 'two-gain'")
+            A = np.asarray(sc.disturbance.A)
+            C = np.asarray(sc.disturbance.C)
+            for pole in np.unique(values[:, j]):
+                rows = values[:, j] == pole
+                obs = dataclasses.replace(sc.observer, poles=(-float(pole), -float(pole)))
+                _write_observer(P, rows, obs.gain_matrix(A, C), A, C)
+
+
+def _write_observer(P, rows, Lv, A, C) -> None:
+    P[rows, K.P_LV:K.P_LV + 32] = Lv.ravel()
+    P[rows, K.P_AMLC:K.P_AMLC + 64] = (A - Lv @ C).ravel()
+    P[rows, K.P_ALV:K.P_ALV + 32] = (A @ Lv).ravel()
+    P[rows, K.P_CLV:K.P_CLV + 16] = (C @ Lv).ravel()
 
 
 def set_gains(P: np.ndarray, names, values) -> None:
