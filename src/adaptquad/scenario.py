@@ -255,12 +255,19 @@ class Plant:
 
 @dataclass(frozen=True)
 class Rotors:
-    """Rotor-speed limits [vehicle.w_min, vehicle.w_max] applied to the commanded speeds."""
+    """Rotor-speed limits [vehicle.w_min, vehicle.w_max] applied to the commanded speeds.
+
+    ``priority = "attitude"``: a command outside the limits is desaturated before it is applied
+    by moving the collective thrust (and, if the torques alone do not fit, scaling them), so
+    the attitude keeps its authority; ``"none"`` (the paper) clips each rotor on its own.
+    """
 
     limits: bool = True
+    priority: str = "none"
 
     def __post_init__(self):
         _bool("rotors.limits", self.limits)
+        _choice("rotors.priority", self.priority, ("none", "attitude"))
 
 
 @dataclass(frozen=True)
@@ -513,13 +520,14 @@ class Tuning:
         if not isinstance(params, list | tuple) or not params:
             raise ConfigError("tuning.parameters", params, "must be a non-empty list of names")
         allowed = [f"{g}" for g in GAIN_NAMES] + [f"{g}.{i}" for g in GAIN_NAMES for i in OUTPUTS]
-        allowed += ["observer.pole", "observer.model", "adaptation.antiwindup"]
+        allowed += ["observer.pole", "observer.model", "adaptation.antiwindup",
+                    "rotors.priority"]
         for p in params:
             if p not in allowed:
                 raise ConfigError("tuning.parameters", p,
                                   "each must be a gain name (lambda, gamma1, k_d, gamma2), "
                                   "gain.output (e.g. gamma1.phi), observer.pole, "
-                                  "observer.model or adaptation.antiwindup")
+                                  "observer.model, adaptation.antiwindup or rotors.priority")
         if len(set(params)) != len(params):
             raise ConfigError("tuning.parameters", list(params), "names must be distinct")
         for g in GAIN_NAMES:

@@ -104,6 +104,7 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     # the true plant's rotor constants: the vehicle's, unless an uncertainty draw replaces them
     P[K.P_B_PLANT], P[K.P_D_PLANT], P[K.P_JR_PLANT] = v.b, v.d, v.Jr
     P[K.P_PLANT_ALLOC] = 0.0
+    P[K.P_PRIORITY] = 1.0 if sc.rotors.priority == "attitude" else 0.0
     return P
 
 
@@ -122,7 +123,8 @@ def _is_block(A: np.ndarray, C: np.ndarray, Lv: np.ndarray) -> bool:
 # design parameters a tuner may search beside the gains (adaptquad.robust): a continuous
 # observer pole and two categorical choices, a value v in [0, 1] picking choices[floor(n v)]
 DESIGN_CHOICES = {"adaptation.antiwindup": tuple(ANTIWINDUP),
-                  "observer.model": ("nominal", "estimate")}
+                  "observer.model": ("nominal", "estimate"),
+                  "rotors.priority": ("none", "attitude")}
 DESIGN_PARAMETERS = ("observer.pole", *DESIGN_CHOICES)
 
 
@@ -148,6 +150,9 @@ def set_design(P: np.ndarray, sc: Scenario, names, values) -> None:
             P[:, K.P_AW_MODE] = [ANTIWINDUP[design_choice(name, v)] for v in values[:, j]]
         elif name == "observer.model":
             P[:, K.P_OBS_MODEL] = [MODELS[design_choice(name, v)] for v in values[:, j]]
+        elif name == "rotors.priority":
+            P[:, K.P_PRIORITY] = [float(design_choice(name, v) == "attitude")
+                                  for v in values[:, j]]
         elif name == "observer.pole":
             if not sc.observer.enabled or sc.observer.structure != "two-gain":
                 from .errors import ConfigError

@@ -119,6 +119,7 @@ from .layout import (
     P_D_PLANT,
     P_JR_PLANT,
     P_PLANT_ALLOC,
+    P_PRIORITY,
     R_A_TRUE,
     R_CHI,
     R_DHAT,
@@ -242,6 +243,26 @@ def _alloc_inv_core(u1, u2, u3, u4, b, d, arm):
     r = 0.5 / (b * arm)
     y = 0.25 / d * u4
     return t - r * u3 - y, t - r * u2 + y, t + r * u3 - y, t + r * u2 + y
+
+
+@njit(**_INL)
+def _attitude_priority(w0, w1, w2, w3, t, wmin2, wmax2):
+    """Squared rotor commands desaturated with the torques kept: the collective part t is moved
+    so that every rotor fits [wmin2, wmax2]; when the torque parts alone span more than that,
+    they are scaled down to fit. Returns the four commands and whether any had to change."""
+    a0 = w0 - t
+    a1 = w1 - t
+    a2 = w2 - t
+    a3 = w3 - t
+    hi = max(max(a0, a1), max(a2, a3))
+    lo = min(min(a0, a1), min(a2, a3))
+    span = hi - lo
+    room = wmax2 - wmin2
+    k = room / span if span > room else 1.0
+    tt = min(t, wmax2 - k * hi)
+    tt = max(tt, wmin2 - k * lo)
+    need = (t + hi > wmax2) | (t + lo < wmin2)
+    return tt + k * a0, tt + k * a1, tt + k * a2, tt + k * a3, need
 
 
 @njit(**_INL)
@@ -1071,6 +1092,12 @@ def _ctrl_lane(B, ln, t, tc, dense):
     cc = B[_RCPHI * W + ln] * B[_RCTH * W + ln]
     u0 = v0 / cc  # u1 = v1 / (cos phi cos theta) (errata 2)
     w20, w21, w22, w23 = _alloc_inv_core(u0, v1, v2, v3, b, dcoef, arm)
+    p0, p1, p2, p3, need = _attitude_priority(w20, w21, w22, w23, 0.25 / b * u0, wmin2, wmax2)
+    prio = limits_on & (P[po + ps * P_PRIORITY] != 0.0)
+    w20 = p0 if prio else w20
+    w21 = p1 if prio else w21
+    w22 = p2 if prio else w22
+    w23 = p3 if prio else w23
     wmaxc = B[_RWMAXC * W + ln]
     wminc = B[_RWMINC * W + ln]
     wc0, w2a0, wa0, sat0, wmaxc, wminc = _rotor_lane(
@@ -1083,7 +1110,7 @@ def _ctrl_lane(B, ln, t, tc, dense):
         B, ln, 3, w23, wmin, wmax, wmin2, wmax2, tc, limits_on, wmaxc, wminc)
     B[_RWMAXC * W + ln] = wmaxc
     B[_RWMINC * W + ln] = wminc
-    sat = sat0 | sat1 | sat2 | sat3
+    sat = sat0 | sat1 | sat2 | sat3 | (prio & need)  # desaturated counts as saturated
     tsat = B[_RTSAT * W + ln]
     tsn = tsat + tc
     B[_RTSAT * W + ln] = tsn if sat else tsat

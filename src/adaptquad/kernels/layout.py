@@ -113,6 +113,7 @@ P_B_PLANT = _p.take()
 P_D_PLANT = _p.take()
 P_JR_PLANT = _p.take()
 P_PLANT_ALLOC = _p.take()  # 1: b or d of the plant differ from the controller's (apply eq. 5)
+P_PRIORITY = _p.take()  # 1: attitude-priority desaturation of the rotor commands (limits on)
 N_P = _p.n
 
 # status codes -----------------------------------------------------------------------------
