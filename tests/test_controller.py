@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from adaptquad.kernels import layout as K
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import simulate
 
@@ -267,3 +268,48 @@ def test_projection_alone_bounds_but_rails(aw_runs):
     hi = sc.adaptation.projection_hi * a0
     assert np.all(r.estimates >= lo - 1e-12) and np.all(r.estimates <= hi + 1e-12)
     assert np.all(_rms(r, 10.0, 20.0) < 3.0 * _rms(aw_runs["unlimited"], 10.0, 20.0) + 1e-3)
+
+
+# ------------------------------------------------------------------------------ attitude priority
+def test_attitude_priority_keeps_torques():
+    from adaptquad.kernels.flight import _attitude_priority
+
+    lo, hi = 0.0, 279.0**2
+    # inside the limits: unchanged
+    w = (5e4, 5.2e4, 4.9e4, 5.1e4)
+    t = sum(w) / 4
+    *out, need = _attitude_priority(*w, t, lo, hi)
+    assert not need and np.allclose(out, w, rtol=0, atol=1e-9)
+    # above the limit: the collective drops, the differences (torques) stay
+    w = (7.9e4, 7.5e4, 7.0e4, 7.6e4)
+    t = sum(w) / 4
+    *out, need = _attitude_priority(*w, t, lo, hi)
+    assert need and max(out) == pytest.approx(hi) and min(out) >= lo
+    assert np.allclose(np.diff(out), np.diff(w), rtol=1e-12)
+    # torque parts alone wider than the range: scaled to fit exactly
+    w = (-6e4, 9e4, -6e4, 9e4)
+    t = sum(w) / 4
+    *out, need = _attitude_priority(*w, t, lo, hi)
+    assert need and min(out) == pytest.approx(lo, abs=1e-6) and max(out) == pytest.approx(hi)
+    d_in, d_out = np.diff(w), np.diff(out)
+    assert np.allclose(d_out / d_in, d_out[0] / d_in[0])  # same direction, one scale
+
+
+def test_attitude_priority_prevents_a_flip():
+    """Held-out sample 15 (stream 2) of sim3-uncertain: m 1.28 x, b 0.93 x, roll 14 deg, the z
+    disturbance 2.7 m/s^2 against 1.0 m/s^2 of thrust margin. With per-rotor clipping the vehicle
+    flips at 2.7 s; with attitude priority it completes."""
+    from adaptquad.kernels.flight import empty_outputs, fly_batch
+    from adaptquad.simulate import set_design
+    from adaptquad.uncertainty import sample_rows
+
+    sc = load_scenario("sim3-uncertain")
+    names = ["lambda", "gamma1", "k_d", "observer.pole", "observer.model",
+             "adaptation.antiwindup", "rotors.priority"]
+    design = [2.539, 0.25, 4.74, 5.17, 0.819, 0.388]
+    P, _ = sample_rows(sc, [15, 15], 0, 2)
+    set_design(P, sc, names, [design + [0.0], design + [1.0]])
+    S, R = empty_outputs(2, 0)
+    fly_batch(P, 1e-3, 1, 15000, 1, S, R)
+    assert S[0, K.S_STATUS] == K.ST_ATTITUDE
+    assert S[1, K.S_STATUS] == K.ST_OK
