@@ -1,12 +1,15 @@
 """Tuning methods at equal flight budget on a scenario (issue 10, item 7).
 
-    python bench/tuning_study.py [--scenario sim3-uncertain] [--budget 15000] [--seeds 3]
+    python bench/tuning_study.py [--scenario sim3-uncertain] [--budget 30000] [--seeds 10]
                                  [--methods cmaes,de,spso,random,paper-pso]
-                                 [--validation 300] [--out bench/tuning_study_results.json]
+                                 [--ablations no-adaptation,no-observer] [--validation 300]
+                                 [--validate-top 3] [--out bench/tuning_study_results.json]
 
 Each (method, seed) is one ``tune_robust`` run with ``tuning.seed = seed`` (the training
-samples depend on the seed too), the best ``validate_top = 3`` candidates validated on
-``--validation`` held-out samples. Reports per method the median and IQR over seeds of the best
+samples depend on the seed too), the best ``--validate-top`` candidates validated on
+``--validation`` held-out samples (the same held-out samples for every run). The ablations
+(adaptation off, observer off: ``adaptquad.robust.ablation``) are tuned with the first method
+and the same budget. Reports per method the median and IQR over seeds of the best
 training score at fractions of the budget and of the chosen gains' validated mean and CVaR95.
 """
 
@@ -22,39 +25,48 @@ import numpy as np
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="sim3-uncertain")
-    ap.add_argument("--budget", type=int, default=15_000)
-    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--budget", type=int, default=30_000)
+    ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--methods", default="cmaes,de,spso,random,paper-pso")
     ap.add_argument("--validation", type=int, default=300)
+    ap.add_argument("--ablations", default="no-adaptation,no-observer",
+                    help="also tune these (adaptquad.robust.ablation) with the first method")
+    ap.add_argument("--validate-top", type=int, default=3)
     ap.add_argument("--out", default="bench/tuning_study_results.json")
     a = ap.parse_args(argv)
 
-    from adaptquad.robust import tune_robust
+    from adaptquad.robust import ablation, describe, tune_robust
     from adaptquad.scenario import load_scenario
 
     base = load_scenario(a.scenario)
     runs = []
-    for method in a.methods.split(","):
+    methods = a.methods.split(",")
+    configs = [(m, "full") for m in methods]
+    configs += [(methods[0], ab) for ab in a.ablations.split(",") if ab]
+    for method, ab in configs:
         for seed in range(a.seeds):
-            sc = base.replace(**{"tuning.method": method, "tuning.seed": seed,
-                                 "tuning.budget": a.budget, "tuning.validate_top": 3,
-                                 "tuning.validation_samples": a.validation})
+            sc = ablation(base, ab).replace(**{
+                "tuning.method": method, "tuning.seed": seed, "tuning.budget": a.budget,
+                "tuning.validate_top": a.validate_top,
+                "tuning.validation_samples": a.validation})
             t0 = time.perf_counter()
             r = tune_robust(sc)
             wall = time.perf_counter() - t0
             ch = r["validation"]["chosen"]
             paper = next(c for c in r["validation"]["candidates"] if c["label"] == "paper row 1")
-            runs.append({"method": method, "seed": seed, "wall_s": wall,
+            runs.append({"method": method if ab == "full" else f"{method} {ab}",
+                         "seed": seed, "wall_s": wall,
                          "flights": r["flights_used"], "history": r["history"],
                          "best_training": r["best_cost"], "chosen_gains": ch["gains"],
                          "validated_mean": ch["mean"], "validated_cvar95": ch["cvar95"],
                          "validated_success": ch["success_rate"], "diverged": ch["diverged"],
                          "paper_mean": paper["mean"], "paper_cvar95": paper["cvar95"]})
-            print(f"{method:>9} seed {seed}: {wall:6.1f} s, training {r['best_cost']:.4g}, "
-                  f"validated mean {ch['mean']:.4g} CVaR95 {ch['cvar95']:.4g} success "
-                  f"{100 * ch['success_rate']:.1f} % ({ch['gains']})", flush=True)
+            print(f"{runs[-1]['method']:>9} seed {seed}: {wall:6.1f} s, training "
+                  f"{r['best_cost']:.4g}, validated mean {ch['mean']:.4g} CVaR95 "
+                  f"{ch['cvar95']:.4g} success {100 * ch['success_rate']:.1f} % diverged "
+                  f"{ch['diverged']} ({describe(ch['gains'])})", flush=True)
     table = {}
-    for method in a.methods.split(","):
+    for method in dict.fromkeys(r["method"] for r in runs):
         rs = [r for r in runs if r["method"] == method]
 
         def q(key, rs=rs):
@@ -74,7 +86,12 @@ def main(argv=None) -> int:
         table[method] = {"training_at_budget_fraction": at,
                          "validated_mean": q("validated_mean"),
                          "validated_cvar95": q("validated_cvar95"),
-                         "validated_success": q("validated_success"), "wall_s": q("wall_s")}
+                         "validated_success": q("validated_success"), "wall_s": q("wall_s"),
+                         "diverged_total": int(sum(r["diverged"] for r in rs)),
+                         "spread_validated_mean": float(
+                             (max(r["validated_mean"] for r in rs)
+                              - min(r["validated_mean"] for r in rs))
+                             / np.median([r["validated_mean"] for r in rs]))}
     out = {"scenario": a.scenario, "budget": a.budget, "seeds": a.seeds,
            "validation_samples": a.validation, "table": table, "runs": runs}
     with open(a.out, "w") as fh:

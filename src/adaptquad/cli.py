@@ -226,7 +226,10 @@ _TUNING_FLAGS = ("subregions", "particles", "iterations", "seed", "method", "bud
 
 
 def _gains_text(g: dict) -> str:
-    """``lambda = 0.8, ...``; per-channel gains equal on all four channels shown once."""
+    """``lambda = 0.8, ...``; per-channel gains equal on all four channels shown once; design
+    choices by name."""
+    from .robust import describe
+
     groups: dict[str, list] = {}
     for k, v in g.items():
         groups.setdefault(k.partition(".")[0], []).append((k, v))
@@ -236,7 +239,7 @@ def _gains_text(g: dict) -> str:
         if len(items) == 4 and len(vals) == 1 and all("." in k for k, _ in items):
             parts.append(f"{base} = {items[0][1]:.4g}")
         else:
-            parts += [f"{k} = {v:.4g}" for k, v in items]
+            parts.append(describe(dict(items)))
     return ", ".join(parts)
 
 

@@ -314,7 +314,7 @@ TUNING_METHODS = ("cmaes", "de", "spso", "random", "paper-pso")
 def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
     """Robust tuning on sim3-uncertain: every method at the same flight budget, validated on
     the same held-out samples, against the paper's row-1 gains."""
-    from .robust import tune_robust
+    from .robust import describe, tune_robust
 
     base = _load("sim3-uncertain").replace(**{"tuning.budget": budget.tune_budget,
                                               "tuning.validation_samples":
@@ -331,22 +331,21 @@ def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
     t = base.tuning
     lines = ["## Tuning beyond the paper", "",
              f"`adaptquad tune sim3-uncertain --method M --budget {budget.tune_budget}` for "
-             f"each method: the gains (Lambda, Gamma1, K_D) on a log scale in "
-             f"[{t.lower[0]:g}, {t.upper[0]:g}]^3, each candidate scored by the mean of the "
+             f"each method over sim3-uncertain's search space ({', '.join(t.parameters)}: the "
+             f"gains on a log scale in [{t.lower[0]:g}, {t.upper[0]:g}] and four design "
+             f"choices, docs/tuning.md), each candidate scored by the mean of the "
              f"tracking index (docs/tuning.md) over {t.samples} training samples of the "
              f"uncertainty (stream 1), the best {t.validate_top} validated on "
              f"{budget.tune_validation} held-out samples (stream 2), all on the same samples.", "",
              "| method | flights | validated mean J | CVaR95 | success | diverged | chosen "
-             "gains (Lambda, Gamma1, K_D) |", "| --- | --- | --- | --- | --- | --- | --- |"]
+             "|", "| --- | --- | --- | --- | --- | --- | --- |"]
     for m, r, ch in rows:
-        g = ch["gains"]
         lines.append(f"| {m} | {r['flights_used']} | {_fmt(ch['mean'])} | "
                      f"{_fmt(ch['cvar95'])} | {100 * ch['success_rate']:.1f} % | "
-                     f"{ch['diverged']} | {_fmt(g['lambda'])}, {_fmt(g['gamma1'])}, "
-                     f"{_fmt(g['k_d'])} |")
+                     f"{ch['diverged']} | {describe(ch['gains'])} |")
     lines.append(f"| paper's row-1 gains | - | {_fmt(paper['mean'])} | {_fmt(paper['cvar95'])} "
-                 f"| {100 * paper['success_rate']:.1f} % | {paper['diverged']} | 0.8193, "
-                 "0.3193, 0.5686 |")
+                 f"| {100 * paper['success_rate']:.1f} % | {paper['diverged']} | lambda = "
+                 "0.8193, gamma1 = 0.3193, k_d = 0.5686 (the scenario's design) |")
     lines += ["", "Success (complete, all four outputs inside the 0.01 m / 0.01 rad band at the "
               "end) is bounded by physics here: in about 9 % of the samples the drawn mass, "
               "thrust coefficient and disturbance amplitude ask for more upward acceleration "

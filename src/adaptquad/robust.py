@@ -3,7 +3,7 @@ SearchSpace`, each candidate scored on K uncertain flights, the best few validat
 ones.
 
 Scoring. Each candidate (a point of the search space, mapped to gains) flies the same K
-*training* samples of the scenario's ``[uncertainty]`` (stream 1 of seed ``tuning.seed``,
+*training* samples of the scenario's ``[uncertainty]`` (stream 1 of ``tuning.seed``,
 samples ``0 .. K-1``; common random numbers: every candidate of every generation sees the same
 K flights, so costs are comparable across generations; the set is not rotated, and overfitting
 to it is what the validation measures). The candidate's cost is the mean, or the CVaR95, of
@@ -15,8 +15,10 @@ generations (one kernel call each, split into chunks over the executor's workers
 generation is truncated to the budget (evaluated, counted for the best, not told).
 
 Validation. The ``tuning.validate_top`` best distinct candidates, the scenario's own gains and
-the paper's Table 2 row-1 gains fly ``tuning.validation_samples`` *held-out* samples (stream 2:
-disjoint from the training samples and from ``adaptquad montecarlo``'s stream 0) through
+the paper's Table 2 row-1 gains fly ``tuning.validation_samples`` *held-out* samples (stream 2
+of ``uncertainty.seed``, whatever ``tuning.seed``: runs with other tuning seeds are validated on
+the same samples; disjoint from the training samples and from ``adaptquad montecarlo``'s
+stream 0) through
 :func:`adaptquad.montecarlo.run_study`; the chosen gains are the best validated candidate by the
 same aggregate. ``result.json`` holds the history (best-so-far against flights), the
 validation block and ``chosen_gains``.
@@ -274,8 +276,7 @@ def validate_candidates(sc: Scenario, space, X: np.ndarray, costs: np.ndarray, o
             for r, i in enumerate(picked)]
     sets.append(mc.GainSet("paper row 1", tuple(PAPER_ROW1.items()), "Table 2, row 1"))
     n = t.validation_samples if sc.uncertainty.active else 1
-    vsc = sc.replace(**{"uncertainty.seed": sc.tuning.seed}) if sc.uncertainty.active else sc
-    st = _study(vsc, n, sets, workers, dask)
+    st = _study(sc, n, sets, workers, dask)
     summary = mc.summarise(st)
     rows = []
     for label, e in summary["gain_sets"].items():
@@ -294,7 +295,7 @@ def validate_candidates(sc: Scenario, space, X: np.ndarray, costs: np.ndarray, o
     key = "mean" if t.aggregate == "mean" else "cvar95"
     cands = [r for r in rows if r["label"].startswith("candidate")]
     chosen = min(cands, key=lambda r: (r[key], r["label"]))
-    return {"samples": n, "stream": STREAM_VALID, "seed": sc.tuning.seed,
+    return {"samples": n, "stream": STREAM_VALID, "seed": sc.uncertainty.seed,
             "aggregate": key, "candidates": rows, "chosen": chosen}
 
 
@@ -304,6 +305,48 @@ def _study(sc: Scenario, n: int, sets, workers, dask):
 
     return mc.run_study(sc, n, seed=sc.uncertainty.seed, gain_sets=sets, record=0,
                         workers=workers, dask=dask, stream=STREAM_VALID)
+
+
+ABLATIONS = ("full", "no-adaptation", "no-observer")
+
+
+def ablation(sc: Scenario, name: str) -> Scenario:
+    """The scenario with adaptation or the observer switched off and their parameters removed
+    from the search space ("Does adaptation earn its place?"); "full" returns it unchanged."""
+    if name == "full":
+        return sc
+    if name not in ABLATIONS:
+        raise ConfigError("ablation", name, f"must be one of {', '.join(ABLATIONS)}")
+    t = sc.tuning
+    drop = {"no-adaptation": ("gamma1", "adaptation.antiwindup"),
+            "no-observer": ("observer.pole", "observer.model")}[name]
+    keep = [i for i, p in enumerate(t.parameters) if p.partition(".")[0] not in drop
+            and p not in drop]
+    scales = [t.scale] * len(t.parameters) if isinstance(t.scale, str) else list(t.scale)
+    sets = {"tuning.parameters": [t.parameters[i] for i in keep],
+            "tuning.lower": [t.lower[i] for i in keep],
+            "tuning.upper": [t.upper[i] for i in keep],
+            "tuning.scale": [scales[i] for i in keep]}
+    if name == "no-adaptation":
+        sets["adaptation.enabled"] = False
+    else:
+        sets["observer.enabled"] = False
+    return sc.replace(**sets)
+
+
+def describe(gains: dict) -> str:
+    """Readable text of a tuned point: gains with 4 digits, design choices by name."""
+    from .simulate import DESIGN_CHOICES, design_choice
+
+    parts = []
+    for k, v in gains.items():
+        if k in DESIGN_CHOICES:
+            parts.append(f"{k} = {design_choice(k, v)}")
+        elif k == "observer.pole":
+            parts.append(f"observer poles = -{v:.4g}")
+        else:
+            parts.append(f"{k} = {v:.4g}")
+    return ", ".join(parts)
 
 
 def check_method(method: Any) -> str:
