@@ -28,10 +28,14 @@ def main(argv=None) -> int:
     ap.add_argument("--budget", type=int, default=30_000)
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--methods", default="cmaes,de,spso,random,paper-pso")
-    ap.add_argument("--validation", type=int, default=300)
+    ap.add_argument("--validation", type=int, default=1000)
     ap.add_argument("--ablations", default="no-adaptation,no-observer",
                     help="also tune these (adaptquad.robust.ablation) with the first method")
-    ap.add_argument("--validate-top", type=int, default=3)
+    ap.add_argument("--validate-top", type=int, default=5)
+    ap.add_argument("--other-seeds", type=int, default=None,
+                    help="seeds for the methods after the first (default: --seeds)")
+    ap.add_argument("--ablation-seeds", type=int, default=None,
+                    help="seeds for the ablations (default: --seeds)")
     ap.add_argument("--out", default="bench/tuning_study_results.json")
     a = ap.parse_args(argv)
 
@@ -43,8 +47,13 @@ def main(argv=None) -> int:
     methods = a.methods.split(",")
     configs = [(m, "full") for m in methods]
     configs += [(methods[0], ab) for ab in a.ablations.split(",") if ab]
+    def n_seeds(method, ab):
+        if ab != "full":
+            return a.ablation_seeds or a.seeds
+        return a.seeds if method == methods[0] else (a.other_seeds or a.seeds)
+
     for method, ab in configs:
-        for seed in range(a.seeds):
+        for seed in range(n_seeds(method, ab)):
             sc = ablation(base, ab).replace(**{
                 "tuning.method": method, "tuning.seed": seed, "tuning.budget": a.budget,
                 "tuning.validate_top": a.validate_top,
@@ -65,6 +74,9 @@ def main(argv=None) -> int:
                   f"{r['best_cost']:.4g}, validated mean {ch['mean']:.4g} CVaR95 "
                   f"{ch['cvar95']:.4g} success {100 * ch['success_rate']:.1f} % diverged "
                   f"{ch['diverged']} ({describe(ch['gains'])})", flush=True)
+            with open(a.out, "w") as fh:  # partial results survive an interruption
+                json.dump({"scenario": a.scenario, "budget": a.budget, "runs": runs}, fh,
+                          indent=1)
     table = {}
     for method in dict.fromkeys(r["method"] for r in runs):
         rs = [r for r in runs if r["method"] == method]

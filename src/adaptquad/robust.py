@@ -14,7 +14,11 @@ Budget. ``tuning.budget`` counts flights: each candidate costs K. The optimizer 
 generations (one kernel call each, split into chunks over the executor's workers); the last
 generation is truncated to the budget (evaluated, counted for the best, not told).
 
-Validation. The ``tuning.validate_top`` best distinct candidates, the scenario's own gains and
+Racing. With ``tuning.rescore_samples`` > 0 the ``tuning.rescore_top`` best diverse candidates
+of the search are re-scored on that many training samples (stream 1, a superset of the K) and
+only the best ``validate_top`` of them go on; their flights count in the budget.
+
+Validation. The ``tuning.validate_top`` best candidates so chosen, the scenario's own gains and
 the paper's Table 2 row-1 gains fly ``tuning.validation_samples`` *held-out* samples (stream 2
 of ``uncertainty.seed``, whatever ``tuning.seed``: runs with other tuning seeds are validated on
 the same samples; disjoint from the training samples and from ``adaptquad montecarlo``'s
@@ -200,7 +204,9 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
         objective = RobustObjective(sc, space.names, executor=None if workers in (None, 0, 1)
                                     and dask is None else ex)
         k = objective.k
-        budget_c = max(1, t.budget // k)  # candidates
+        rescore = t.rescore_samples * t.rescore_top if (validate and sc.uncertainty.active
+                                                         and t.rescore_samples) else 0
+        budget_c = max(1, (t.budget - rescore) // k)  # candidates of the search
         used = sum(len(c) for c in run.costs)
         if progress:
             progress(used * k, budget_c * k)
@@ -232,7 +238,7 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
     ib = int(order[0]) if order.size else None
     result: dict[str, Any] = {
         "spec": spec, "method": t.method, "space": space.as_dict(),
-        "flights_used": int(used * k), "candidates_evaluated": int(used),
+        "flights_used": int(used * k + rescore), "candidates_evaluated": int(used),
         "samples_per_candidate": k, "aggregate": t.aggregate,
         "stopped_early": bool(opt.done and used < budget_c), "stop_reason": opt.stop_reason,
         "history": {"flights": run.flights, "best_cost": best_so_far.tolist()},
@@ -241,8 +247,29 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
             "cost": float(allc[ib])},
     }
     if validate and ib is not None:
-        result["validation"] = validate_candidates(sc, space, X, allc, order, workers=workers,
-                                                   dask=dask)
+        picked = _diverse(allU, allc, order, t.rescore_top if rescore else t.validate_top,
+                          RESCORE_DIVERSITY if rescore else DIVERSITY)
+        train = allc[picked]
+        second = None
+        if rescore:
+            # racing: the best diverse candidates on a larger training set (stream 1, samples
+            # 0 .. rescore_samples - 1, a superset of the search's K), the best of them validated
+            with make_executor(workers=workers, dask=dask) as ex:
+                big = RobustObjective(sc, space.names, samples=t.rescore_samples,
+                                      executor=None if workers in (None, 0, 1) and dask is None
+                                      else ex)
+                second = big(X[picked])
+            result["rescore"] = {"samples": t.rescore_samples, "flights": int(rescore),
+                                 "candidates": [
+                                     {"gains": dict(zip(space.names, X[i].tolist(),
+                                                        strict=True)),
+                                      "training_cost": float(c), "rescore_cost": float(c2)}
+                                     for i, c, c2 in zip(picked, train, second, strict=True)]}
+            keep = np.argsort(second, kind="stable")[:t.validate_top]
+            picked = [picked[j] for j in keep]
+            train, second = train[keep], second[keep]
+        result["validation"] = validate_candidates(sc, space, X[picked], train, second,
+                                                   workers=workers, dask=dask)
         best = result["validation"]["chosen"]
         result["chosen_gains"] = best["gains"]
         result["chosen_label"] = best["label"]
@@ -256,24 +283,33 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
     return result
 
 
-def validate_candidates(sc: Scenario, space, X: np.ndarray, costs: np.ndarray, order,
-                        *, workers=None, dask=None) -> dict:
-    """Fly the best distinct candidates, the scenario's gains and the paper's row-1 gains on
-    the held-out samples; statistics per candidate and the chosen one."""
-    from . import montecarlo as mc
+DIVERSITY = 0.05  # validated candidates differ by more than this in some unit-cube coordinate
+RESCORE_DIVERSITY = 0.02
 
-    t = sc.tuning
+
+def _diverse(U: np.ndarray, costs: np.ndarray, order, n: int, tol: float) -> list[int]:
+    """Up to n indices in order of cost, each more than ``tol`` (max-norm in the unit cube)
+    from those taken before: the best points of different basins, not near-copies of one."""
     picked: list[int] = []
     for i in order:
         if not math.isfinite(costs[i]):
             break
-        if all(not np.allclose(X[i], X[j], rtol=1e-9, atol=0) for j in picked):
+        if all(np.max(np.abs(U[i] - U[j])) > tol for j in picked):
             picked.append(int(i))
-        if len(picked) >= t.validate_top:
+        if len(picked) >= n:
             break
-    sets = [mc.GainSet(f"candidate {r + 1}", tuple(zip(space.names, X[i].tolist(),
-                                                        strict=True)))
-            for r, i in enumerate(picked)]
+    return picked
+
+
+def validate_candidates(sc: Scenario, space, X: np.ndarray, train, rescore=None, *,
+                        workers=None, dask=None) -> dict:
+    """Fly candidates ``X`` (best first), the scenario's gains and the paper's row-1 gains on
+    the held-out samples; statistics per candidate and the chosen (best validated) one."""
+    from . import montecarlo as mc
+
+    t = sc.tuning
+    sets = [mc.GainSet(f"candidate {r + 1}", tuple(zip(space.names, x.tolist(), strict=True)))
+            for r, x in enumerate(X)]
     sets.append(mc.GainSet("paper row 1", tuple(PAPER_ROW1.items()), "Table 2, row 1"))
     n = t.validation_samples if sc.uncertainty.active else 1
     st = _study(sc, n, sets, workers, dask)
@@ -281,10 +317,11 @@ def validate_candidates(sc: Scenario, space, X: np.ndarray, costs: np.ndarray, o
     rows = []
     for label, e in summary["gain_sets"].items():
         js = st.tables[label]["j"]
+        r = int(label.split()[1]) - 1 if label.startswith("candidate") else None
         rows.append({
             "label": label, "gains": {k: v for k, v in e["gains"].items()},
-            "training_cost": (float(costs[picked[int(label.split()[1]) - 1]])
-                              if label.startswith("candidate") else None),
+            "training_cost": None if r is None else float(train[r]),
+            "rescore_cost": None if r is None or rescore is None else float(rescore[r]),
             "mean": float(np.mean(js)), "cvar95": mc.cvar(js),
             "success_rate": e["success_rate"], "success_interval95": e["success_interval95"],
             "diverged": e["diverged"], "settled_rate": e["settled_rate"],

@@ -514,6 +514,8 @@ class Tuning:
     validation_samples: int = 1000
     validate_top: int = 5
     popsize: int = 0
+    rescore_top: int = 16
+    rescore_samples: int = 256
 
     def __post_init__(self):
         params = self.parameters
@@ -577,7 +579,8 @@ class Tuning:
                                   "a log-scaled parameter needs lower > 0")
         object.__setattr__(self, "scale", sc_ if isinstance(sc_, str) else tuple(sc_))
         for n, low in (("budget", 1), ("samples", 1), ("validation_samples", 1),
-                       ("validate_top", 1), ("popsize", 0)):
+                       ("validate_top", 1), ("popsize", 0), ("rescore_top", 1),
+                       ("rescore_samples", 0)):
             v = getattr(self, n)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ConfigError(f"tuning.{n}", v, f"must be an integer >= {low}")
