@@ -56,7 +56,8 @@ def test_tracking_terms_and_divergence_penalty():
 
 def _tiny(**sets):
     base = {"simulation.duration_s": 1.0, "tuning.budget": 96, "tuning.samples": 4,
-            "tuning.validation_samples": 8, "tuning.validate_top": 2}
+            "tuning.validation_samples": 8, "tuning.validate_top": 2,
+            "tuning.rescore_top": 4, "tuning.rescore_samples": 8}
     return load_scenario("sim3-uncertain").replace(**{**base, **sets})
 
 

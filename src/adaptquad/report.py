@@ -52,11 +52,12 @@ class Budget:
     robust_samples: int = 1000  # Monte-Carlo samples of the robustness section
     tune_budget: int = 30_000  # flights per method in "Tuning beyond the paper"
     tune_validation: int = 1000
+    tune_rescore: tuple = (16, 256)  # racing stage: candidates x samples
 
 
 PAPER_BUDGET = Budget()
-QUICK_BUDGET = Budget(subregions=2, particles=8, iterations=15, tune_budget=3000,
-                      tune_validation=300)
+QUICK_BUDGET = Budget(subregions=2, particles=8, iterations=15, tune_budget=6000,
+                      tune_validation=300, tune_rescore=(8, 128))
 
 
 def _fmt(x, digits=4) -> str:
@@ -316,9 +317,10 @@ def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
     the same held-out samples, against the paper's row-1 gains."""
     from .robust import describe, tune_robust
 
-    base = _load("sim3-uncertain").replace(**{"tuning.budget": budget.tune_budget,
-                                              "tuning.validation_samples":
-                                                  budget.tune_validation})
+    base = _load("sim3-uncertain").replace(**{
+        "tuning.budget": budget.tune_budget, "tuning.validation_samples": budget.tune_validation,
+        "tuning.rescore_top": budget.tune_rescore[0],
+        "tuning.rescore_samples": budget.tune_rescore[1]})
     rows, hist = [], {}
     paper = None
     for m in TUNING_METHODS:

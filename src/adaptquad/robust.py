@@ -206,6 +206,10 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
         k = objective.k
         rescore = t.rescore_samples * t.rescore_top if (validate and sc.uncertainty.active
                                                          and t.rescore_samples) else 0
+        if rescore and t.budget - rescore < 2 * k:
+            raise ConfigError("tuning.budget", t.budget,
+                              f"must exceed the racing stage's rescore_top x rescore_samples = "
+                              f"{rescore} flights by at least 2 x samples = {2 * k}")
         budget_c = max(1, (t.budget - rescore) // k)  # candidates of the search
         used = sum(len(c) for c in run.costs)
         if progress:
