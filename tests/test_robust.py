@@ -86,7 +86,8 @@ def test_validation_samples_disjoint_from_training():
 
 
 def test_tune_resume_and_workers_identical(tmp_path):
-    sc = _tiny()
+    # two starts of 26 candidates each (popsize 10: two full generations and a truncated one)
+    sc = _tiny(**{"tuning.starts": 2, "tuning.budget": 240})
     full = tune_robust(sc, tmp_path / "a")
     two = tune_robust(sc, tmp_path / "b", workers=2)
     assert json.dumps(full, sort_keys=True) == json.dumps(two, sort_keys=True)

@@ -10,6 +10,11 @@ to it is what the validation measures). The candidate's cost is the mean, or the
 the K flights' index (``cost.form``, see :func:`adaptquad.performance.scenario_index`). A
 scenario without ``[uncertainty]`` is scored on its nominal flight (K = 1).
 
+Starts. ``tuning.starts`` independent runs of the method (seeds spawned from ``tuning.seed``)
+share the search budget equally, one after the other; the racing stage then compares the best
+points of all of them. Independent starts make the result depend less on the seed: one start
+of CMA-ES lands in the better of two basins of sim3-uncertain in about 3 seeds out of 4.
+
 Budget. ``tuning.budget`` counts flights: each candidate costs K. The optimizer asks whole
 generations (one kernel call each, split into chunks over the executor's workers); the last
 generation is truncated to the budget (evaluated, counted for the best, not told).
@@ -156,7 +161,9 @@ def _spec(sc: Scenario) -> dict:
             "aggregate": t.aggregate, "seed": t.seed, "popsize": t.popsize,
             "parameters": list(t.parameters), "lower": list(t.lower), "upper": list(t.upper),
             "scale": t.scale if isinstance(t.scale, str) else list(t.scale),
-            "validation_samples": t.validation_samples, "validate_top": t.validate_top}
+            "validation_samples": t.validation_samples, "validate_top": t.validate_top,
+            "rescore_top": t.rescore_top, "rescore_samples": t.rescore_samples,
+            "starts": t.starts}
 
 
 def _write(path: Path, obj) -> None:
@@ -178,8 +185,7 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
     spec = _spec(sc)
     out = Path(out_dir) if out_dir is not None else None
     state_path = out / "state.json" if out is not None else None
-    run = _Run([], [], [])
-    opt = None
+    starts: list[dict] = []  # per start: optimizer checkpoint, evaluated U, costs, flights
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         if state_path.is_file():
@@ -191,47 +197,74 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
                             f"{out} holds a tuning run of another spec; pass --force to "
                             "replace it or choose another folder with --out")
                 else:
-                    opt = restore_optimizer(state["optimizer"])
-                    run = _Run([np.asarray(u, dtype=float) for u in state["U"]],
-                               [np.asarray([np.inf if c is None else c for c in cs])
-                                for cs in state["costs"]], list(state["flights"]))
+                    starts = list(state["starts"])
+                    for st in starts:
+                        restore_optimizer(st["optimizer"])  # fails loudly if corrupt
             except (ValueError, KeyError, TypeError, RuntimeError):
-                opt, run = None, _Run([], [], [])  # a corrupt state is recomputed
-    ss = np.random.SeedSequence(t.seed, spawn_key=(3,))  # the optimizer's own stream
-    if opt is None:
-        opt = make_optimizer(t.method, space.dim, rng=ss, popsize=t.popsize or None)
+                starts = []  # a corrupt state is recomputed
+
+    def seed_of(r: int) -> np.random.SeedSequence:
+        # start 0 is the single-start run; start r > 0 an independent one
+        return np.random.SeedSequence(t.seed, spawn_key=(3,) if r == 0 else (3, r))
+
+    run = _Run([], [], [])
+    for st in starts:
+        run.U += [np.asarray(u, dtype=float) for u in st["U"]]
+        run.costs += [np.asarray([np.inf if c is None else c for c in cs]) for cs in st["costs"]]
+        run.flights += list(st["flights"])
+    opt = None
     with make_executor(workers=workers, dask=dask) as ex:
         objective = RobustObjective(sc, space.names, executor=None if workers in (None, 0, 1)
                                     and dask is None else ex)
         k = objective.k
         rescore = t.rescore_samples * t.rescore_top if (validate and sc.uncertainty.active
                                                          and t.rescore_samples) else 0
-        if rescore and t.budget - rescore < 2 * k:
+        if rescore and t.budget - rescore < 2 * k * t.starts:
             raise ConfigError("tuning.budget", t.budget,
                               f"must exceed the racing stage's rescore_top x rescore_samples = "
-                              f"{rescore} flights by at least 2 x samples = {2 * k}")
-        budget_c = max(1, (t.budget - rescore) // k)  # candidates of the search
+                              f"{rescore} flights by at least 2 x samples x starts = "
+                              f"{2 * k * t.starts}")
+        budget_c = max(t.starts, (t.budget - rescore) // k)  # candidates of the search
+        share = [budget_c // t.starts + (1 if r < budget_c % t.starts else 0)
+                 for r in range(t.starts)]
         used = sum(len(c) for c in run.costs)
         if progress:
             progress(used * k, budget_c * k)
-        while used < budget_c and not opt.done:
-            U = opt.ask()
-            take = min(len(U), budget_c - used)
-            costs = objective(space.to_gains(U[:take]))
-            if take == len(U):
-                opt.tell(costs)
-            run.U.append(U[:take])
-            run.costs.append(costs)
-            used += take
-            run.flights.append(used * k)
-            if state_path is not None and take == len(U):
-                _write(state_path, {"spec": spec, "optimizer": opt.checkpoint(),
-                                    "U": [u.tolist() for u in run.U],
-                                    "costs": [[None if not math.isfinite(x) else float(x)
-                                               for x in c] for c in run.costs],
-                                    "flights": run.flights})
-            if progress:
-                progress(used * k, budget_c * k)
+        for r in range(t.starts):
+            if r < len(starts) - 1:
+                continue  # finished earlier
+            if r == len(starts) - 1:
+                opt = restore_optimizer(starts[r]["optimizer"])
+                done_r = sum(len(c) for c in starts[r]["costs"])
+            else:
+                opt = make_optimizer(t.method, space.dim, rng=seed_of(r),
+                                     popsize=t.popsize or None)
+                starts.append({"optimizer": opt.checkpoint(), "U": [], "costs": [],
+                               "flights": []})
+                done_r = 0
+            cur = starts[r]
+            while done_r < share[r] and not opt.done:
+                U = opt.ask()
+                take = min(len(U), share[r] - done_r)
+                costs = objective(space.to_gains(U[:take]))
+                full = take == len(U)
+                if full:
+                    opt.tell(costs)
+                run.U.append(U[:take])
+                run.costs.append(costs)
+                used += take
+                done_r += take
+                run.flights.append(used * k)
+                if full:  # a truncated last generation is not checkpointed: it is re-asked
+                    cur["optimizer"] = opt.checkpoint()
+                    cur["U"].append(U.tolist())
+                    cur["costs"].append([None if not math.isfinite(x) else float(x)
+                                         for x in costs])
+                    cur["flights"].append(used * k)
+                    if state_path is not None:
+                        _write(state_path, {"spec": spec, "starts": starts})
+                if progress:
+                    progress(used * k, budget_c * k)
     allU = np.concatenate(run.U) if run.U else np.zeros((0, space.dim))
     allc = np.concatenate(run.costs) if run.costs else np.zeros(0)
     allc = np.where(np.isfinite(allc), allc, np.inf)
@@ -244,7 +277,8 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
         "spec": spec, "method": t.method, "space": space.as_dict(),
         "flights_used": int(used * k + rescore), "candidates_evaluated": int(used),
         "samples_per_candidate": k, "aggregate": t.aggregate,
-        "stopped_early": bool(opt.done and used < budget_c), "stop_reason": opt.stop_reason,
+        "starts": t.starts, "stopped_early": bool(used < budget_c),
+        "stop_reason": "" if opt is None else opt.stop_reason,
         "history": {"flights": run.flights, "best_cost": best_so_far.tolist()},
         "best_training": None if ib is None else {
             "gains": dict(zip(space.names, X[ib].tolist(), strict=True)),

@@ -516,6 +516,7 @@ class Tuning:
     popsize: int = 0
     rescore_top: int = 16
     rescore_samples: int = 256
+    starts: int = 1
 
     def __post_init__(self):
         params = self.parameters
@@ -580,7 +581,7 @@ class Tuning:
         object.__setattr__(self, "scale", sc_ if isinstance(sc_, str) else tuple(sc_))
         for n, low in (("budget", 1), ("samples", 1), ("validation_samples", 1),
                        ("validate_top", 1), ("popsize", 0), ("rescore_top", 1),
-                       ("rescore_samples", 0)):
+                       ("rescore_samples", 0), ("starts", 1)):
             v = getattr(self, n)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ConfigError(f"tuning.{n}", v, f"must be an integer >= {low}")
