@@ -67,7 +67,7 @@ def parse_sets(items: list[str] | None) -> dict[str, Any]:
         key = key.strip()
         if not sep or not key:
             raise ConfigError("--set", item, "must be KEY=VALUE, e.g. --set gains.lambda=0.8")
-        out[key] = parse_value(text.strip())
+        out[key] = parse_value(text.strip(), field=key)
     return out
 
 

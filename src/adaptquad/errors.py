@@ -18,7 +18,7 @@ class ConfigError(AdaptquadError, ValueError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{field} = {value!r}: {allowed}")
+        super().__init__(f"{field} = {_short_repr(value)}: {allowed}")
 
     def __reduce__(self):
         return (type(self), (self.field, self.value, self.allowed))
@@ -26,3 +26,17 @@ class ConfigError(AdaptquadError, ValueError):
 
 class ResultExistsError(AdaptquadError):
     """An output folder already holds results and overwriting was not asked for."""
+
+
+MAX_VALUE_REPR = 120
+
+
+def _short_repr(value: object) -> str:
+    """``repr(value)``, cut to MAX_VALUE_REPR characters (a message stays one readable line)."""
+    try:
+        text = repr(value)
+    except RecursionError:  # pragma: no cover - inputs are depth-checked before they get here
+        text = f"<{type(value).__name__} nested too deeply>"
+    if len(text) > MAX_VALUE_REPR:
+        text = f"{text[:MAX_VALUE_REPR - 20]}...({len(text)} characters)"
+    return text

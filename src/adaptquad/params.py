@@ -9,7 +9,6 @@ Derived values (hover speed, allocation matrix) are computed, never stored.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
@@ -148,19 +147,21 @@ def vehicle_from_mapping(data: dict, where: str = "vehicle") -> Vehicle:
 
 def load_vehicle(path: str | Path | None = None) -> Vehicle:
     """Load a vehicle TOML file; ``None`` loads the paper's Table 1 shipped with the package."""
+    from .fileio import decode_text, parse_toml, read_toml
+
     if path is None:
-        text = resources.files("adaptquad").joinpath("data/table1.toml").read_text()
-        src = "table1.toml"
+        raw = resources.files("adaptquad").joinpath("data/table1.toml").read_bytes()
+        data = parse_toml(decode_text(raw, "vehicle file", "table1.toml"), "vehicle file",
+                          "table1.toml")
     else:
         p = Path(path)
-        if not p.is_file():
+        try:
+            exists = p.is_file()
+        except (OSError, ValueError):
+            exists = False
+        if not exists:
             raise ConfigError("vehicle file", str(p), "file does not exist")
-        text = p.read_text()
-        src = str(p)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("vehicle file", src, f"TOML syntax error: {exc}") from None
+        data = read_toml(p, "vehicle file")
     return vehicle_from_mapping(data)
 
 

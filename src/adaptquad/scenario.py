@@ -15,7 +15,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
@@ -734,34 +733,50 @@ def apply_overrides(sc: Scenario, overrides: dict) -> Scenario:
     return new
 
 
-def parse_value(text: str) -> Any:
-    """Parse a ``--set`` value as a TOML value (numbers, booleans, lists, strings)."""
+def parse_value(text: str, field: str = "--set") -> Any:
+    """Parse a ``--set`` value as a TOML value (numbers, booleans, lists, strings).
+
+    Text that is not a TOML value is returned as a string (a bare word); a value nested too
+    deeply or too long is a ConfigError naming ``field``.
+    """
+    import tomllib
+
+    from .fileio import MAX_INPUT_BYTES, check_depth, depth_error
+
+    if len(text) > MAX_INPUT_BYTES:
+        raise ConfigError(field, text, f"is longer than {MAX_INPUT_BYTES} characters")
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise depth_error(field, text) from None
+    check_depth(value, field, text)
+    return value
 
 
 def load_scenario(source: str | Path) -> Scenario:
     """Load a built-in scenario by name (see :func:`list_scenarios`) or a TOML file."""
+    from .fileio import decode_text, parse_toml, read_toml
+
     src = str(source)
     if src in builtin_names():
-        text = resources.files("adaptquad").joinpath(f"scenarios/{src}.toml").read_text()
-        base = None
+        raw = resources.files("adaptquad").joinpath(f"scenarios/{src}.toml").read_bytes()
         label = f"built-in scenario {src}"
+        data = parse_toml(decode_text(raw, "scenario file", label), "scenario file", label)
+        base = None
     else:
         p = Path(src)
-        if not p.is_file():
+        try:
+            exists = p.is_file()
+        except (OSError, ValueError):  # a name too long for the file system, a NUL byte
+            exists = False
+        if not exists:
             raise ConfigError("scenario", src,
                               f"no such file and not a built-in scenario "
                               f"({', '.join(builtin_names())})")
-        text = p.read_text()
+        data = read_toml(p, "scenario file")
         base = p.parent
-        label = str(p)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("scenario file", label, f"TOML syntax error: {exc}") from None
     return scenario_from_dict(data, base_dir=base)
 
 
