@@ -34,6 +34,36 @@ SETTLING_MODES = ("relative", "absolute")
 GAIN_NAMES = ("lambda", "gamma1", "k_d", "gamma2")
 MAX_STEPS = 1e8  # integration steps per flight (28 h of flight at 1 ms)
 MAX_SUBREGIONS = 100_000
+# Bounds that keep J (eq. 31) and the swarm's arithmetic finite: with weights <= MAX_WEIGHT and
+# normalisation references >= MIN_COST_REF every weighted term stays below 1e24 x its raw value,
+# and the divergence penalty (at most 2 x MAX_PENALTY) cannot overflow; a raw term would have
+# to exceed 1e284 (commanded rotor speeds beyond 1e141 rad/s) for J to overflow.
+MAX_WEIGHT = 1e12
+MIN_COST_REF = 1e-12
+MAX_PENALTY = 1e12
+MAX_SEARCH_BOUND = 1e12  # tuning.upper
+MAX_PSO_COEFF = 10.0  # tuning.w0, xi1, xi2
+MAX_NAME = 100
+_NAME_RULE = ("must be a plain folder name: 1 to 100 characters, no '/', '\\', ':' or control "
+              "characters, not '.' or '..', no leading or trailing space")
+
+
+def check_name(field_name: str, value: Any) -> str:
+    """A scenario or variant name usable as one path component (it names output folders)."""
+    if not isinstance(value, str):
+        raise ConfigError(field_name, value, "must be a string; " + _NAME_RULE)
+    bad = (not value or len(value) > MAX_NAME or value in (".", "..")
+           or value != value.strip() or any(c in value for c in "/\\:")
+           or any(ord(c) < 32 or ord(c) == 127 for c in value))
+    if bad:
+        raise ConfigError(field_name, value, _NAME_RULE)
+    return value
+
+
+def _whole_steps(span: float, step: float) -> float:
+    """span / step, or inf when it overflows."""
+    n = span / step
+    return n if math.isfinite(n) else math.inf
 
 
 def paper_exosystem() -> tuple[list[list[float]], list[list[float]], list[float]]:
@@ -112,17 +142,25 @@ class Simulation:
             raise ConfigError("simulation.duration_s", self.duration_s, "must be > 0 s")
         dt = check_positive("simulation.dt_s", self.dt_s)
         tc = check_positive("simulation.control_period_s", self.control_period_s)
-        ratio = tc / dt
-        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+        if tc > d:
+            raise ConfigError("simulation.control_period_s", self.control_period_s,
+                              f"must be <= duration_s = {d} s (the controller would never "
+                              "update)")
+        if dt > d:
+            raise ConfigError("simulation.dt_s", self.dt_s, f"must be <= duration_s = {d} s")
+        steps = _whole_steps(d, dt)
+        if steps > MAX_STEPS:
+            raise ConfigError("simulation.dt_s", self.dt_s,
+                              f"duration_s / dt_s = {steps:.3g} steps; at most {MAX_STEPS:.0e} "
+                              "steps per flight are allowed")
+        ratio = _whole_steps(tc, dt)
+        if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) \
+                or round(ratio) < 1:
             raise ConfigError("simulation.control_period_s", self.control_period_s,
                               f"must be an integer multiple (>= 1) of dt_s = {dt}")
-        if abs(d / dt - round(d / dt)) > 1e-6 * max(1.0, d / dt):
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
             raise ConfigError("simulation.duration_s", self.duration_s,
                               f"must be an integer multiple of dt_s = {dt}")
-        if d / dt > MAX_STEPS:
-            raise ConfigError("simulation.dt_s", self.dt_s,
-                              f"duration_s / dt_s = {d / dt:.3g} steps; at most {MAX_STEPS:.0e} "
-                              "steps per flight are allowed")
         if isinstance(self.record_every, bool) or not isinstance(self.record_every, int) \
                 or self.record_every < 1:
             raise ConfigError("simulation.record_every", self.record_every,
@@ -218,7 +256,10 @@ class Estimates:
     factor: tuple = (1.0,) * 4
 
     def __post_init__(self):
-        object.__setattr__(self, "factor", _vec4("estimates.factor", self.factor, positive=True))
+        f = _vec4("estimates.factor", self.factor, positive=True)
+        if any(not 1e-6 <= x <= 1e6 for x in f):
+            raise ConfigError("estimates.factor", self.factor, "must lie in [1e-6, 1e6]")
+        object.__setattr__(self, "factor", f)
 
 
 @dataclass(frozen=True)
@@ -416,13 +457,21 @@ class Cost:
 
     def __post_init__(self):
         for n in ("a", "b", "c"):
-            object.__setattr__(self, n, _vec4(f"cost.{n}", getattr(self, n), nonneg=True))
+            w = _vec4(f"cost.{n}", getattr(self, n), nonneg=True)
+            if max(w) > MAX_WEIGHT:
+                raise ConfigError(f"cost.{n}", getattr(self, n),
+                                  f"weights must be <= {MAX_WEIGHT:.0e} (keeps J finite)")
+            object.__setattr__(self, n, w)
         _choice("cost.settling", self.settling, SETTLING_MODES)
         object.__setattr__(self, "band", check_positive("cost.band", self.band))
         object.__setattr__(self, "abs_tol", check_positive("cost.abs_tol", self.abs_tol))
         _bool("cost.normalise", self.normalise)
         for n in ("sivcl_ref", "sst_ref", "slrs_ref"):
-            object.__setattr__(self, n, check_positive(f"cost.{n}", getattr(self, n)))
+            r = check_positive(f"cost.{n}", getattr(self, n))
+            if r < MIN_COST_REF:
+                raise ConfigError(f"cost.{n}", getattr(self, n),
+                                  f"must be >= {MIN_COST_REF:.0e} (keeps J finite)")
+            object.__setattr__(self, n, r)
 
     def tolerances(self, e0: np.ndarray) -> np.ndarray:
         """Settling band per output for initial errors e0 (SI units)."""
@@ -455,6 +504,9 @@ class Limits:
             object.__setattr__(self, f.name, float(v))
         if self.max_angle_deg > 90.0:
             raise ConfigError("limits.max_angle_deg", self.max_angle_deg, "must be <= 90")
+        if self.max_estimate_factor < 1.0:
+            raise ConfigError("limits.max_estimate_factor", self.max_estimate_factor,
+                              "must be >= 1 (a_hat(0) itself would count as wind-up)")
 
 
 @dataclass(frozen=True)
@@ -487,6 +539,15 @@ class Tuning:
                 raise ConfigError("tuning.parameters", p,
                                   "each must be a gain name (lambda, gamma1, k_d, gamma2) or "
                                   "gain.output (e.g. gamma1.phi)")
+        claimed: dict = {}
+        for p in params:
+            gain, _, out = p.partition(".")
+            for o in ((out,) if out else OUTPUTS):
+                if (gain, o) in claimed:
+                    raise ConfigError("tuning.parameters", list(params),
+                                      f"{p!r} overlaps {claimed[(gain, o)]!r}: each gain channel "
+                                      "may be searched by one parameter only")
+                claimed[(gain, o)] = p
         object.__setattr__(self, "parameters", tuple(params))
         for n in ("lower", "upper"):
             v = getattr(self, n)
@@ -500,6 +561,9 @@ class Tuning:
                                   f"{list(self.lower)}")
         if any(x < 0 for x in self.lower):
             raise ConfigError("tuning.lower", list(self.lower), "gains must be >= 0")
+        if any(x > MAX_SEARCH_BOUND for x in self.upper):
+            raise ConfigError("tuning.upper", list(self.upper),
+                              f"gains must be <= {MAX_SEARCH_BOUND:.0e}")
         for n in ("subregions", "particles", "iterations", "seed", "chunk_size"):
             v = getattr(self, n)
             low = 0 if n in ("iterations", "seed") else 1
@@ -508,14 +572,25 @@ class Tuning:
         if self.subregions ** len(self.parameters) > MAX_SUBREGIONS:
             raise ConfigError("tuning.subregions", self.subregions,
                               f"subregions^{len(self.parameters)} must be <= {MAX_SUBREGIONS}")
-        object.__setattr__(self, "w0", check_finite("tuning.w0", self.w0))
-        object.__setattr__(self, "alpha", check_positive("tuning.alpha", self.alpha))
-        object.__setattr__(self, "xi1", check_finite("tuning.xi1", self.xi1))
-        object.__setattr__(self, "xi2", check_finite("tuning.xi2", self.xi2))
+        for n in ("w0", "xi1", "xi2"):
+            v = check_finite(f"tuning.{n}", getattr(self, n))
+            if not 0.0 <= v <= MAX_PSO_COEFF:
+                raise ConfigError(f"tuning.{n}", getattr(self, n),
+                                  f"must lie in [0, {MAX_PSO_COEFF:g}]")
+            object.__setattr__(self, n, v)
+        alpha = check_positive("tuning.alpha", self.alpha)
+        if alpha > 1.0:
+            raise ConfigError("tuning.alpha", self.alpha,
+                              "must lie in (0, 1] (the inertia weight w(t) = alpha^t w0 must "
+                              "not grow)")
+        object.__setattr__(self, "alpha", alpha)
         object.__setattr__(self, "dt_s", check_positive("tuning.dt_s", self.dt_s))
         _bool("tuning.early_stop", self.early_stop)
-        object.__setattr__(self, "divergence_penalty",
-                           check_positive("tuning.divergence_penalty", self.divergence_penalty))
+        pen = check_positive("tuning.divergence_penalty", self.divergence_penalty)
+        if pen > MAX_PENALTY:
+            raise ConfigError("tuning.divergence_penalty", self.divergence_penalty,
+                              f"must be <= {MAX_PENALTY:.0e} (keeps J finite)")
+        object.__setattr__(self, "divergence_penalty", pen)
 
 
 @dataclass(frozen=True)
@@ -524,6 +599,9 @@ class Variant:
 
     name: str
     set: tuple = ()
+
+    def __post_init__(self):
+        check_name("variants.name", self.name)
 
 
 @dataclass(frozen=True)
@@ -549,12 +627,71 @@ class Scenario:
     variants: tuple = ()
 
     def __post_init__(self):
+        check_name("name", self.name)
+        if not isinstance(self.description, str):
+            raise ConfigError("description", self.description, "must be a string")
+        names = [v.name for v in self.variants]
+        for n in names:
+            if names.count(n) > 1:
+                raise ConfigError("variants.name", n, "variant names must be unique (each names "
+                                  "its own output folder)")
+        self._check_cross_fields()
         if self.rotors.limits and not self.vehicle.can_hover():
             v = self.vehicle
             raise ConfigError("vehicle.w_max", v.w_max,
                               f"the vehicle cannot hover within its rotor limits: hover speed "
                               f"{v.hover_speed:.1f} rad/s must lie in [w_min, w_max] = "
                               f"[{v.w_min}, {v.w_max}]")
+
+    def _check_cross_fields(self) -> None:
+        """Constraints between sections (the ones within a section are checked there)."""
+        d = self.simulation.duration_s
+        tdt = self.tuning.dt_s
+        if not tdt < d:
+            raise ConfigError("tuning.dt_s", tdt,
+                              f"must be < simulation.duration_s = {d} s")
+        steps = _whole_steps(d, tdt)
+        if steps > MAX_STEPS:
+            raise ConfigError("tuning.dt_s", tdt,
+                              f"simulation.duration_s / tuning.dt_s = {steps:.3g} steps; at most "
+                              f"{MAX_STEPS:.0e} steps per flight are allowed")
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            raise ConfigError("tuning.dt_s", tdt,
+                              f"must divide simulation.duration_s = {d} s into whole steps "
+                              f"(it gives {steps:.6g})")
+        lim = self.limits
+        ini = self.initial
+        if max(abs(ini.attitude_deg[0]), abs(ini.attitude_deg[1])) >= lim.max_angle_deg:
+            raise ConfigError("initial.attitude_deg", list(ini.attitude_deg),
+                              f"roll and pitch must be below limits.max_angle_deg = "
+                              f"{lim.max_angle_deg:g} (the flight would diverge at t = 0)")
+        if math.sqrt(sum(v * v for v in ini.velocity_m_s)) > lim.max_speed_m_s:
+            raise ConfigError("initial.velocity_m_s", list(ini.velocity_m_s),
+                              f"the speed must be <= limits.max_speed_m_s = "
+                              f"{lim.max_speed_m_s:g} (the flight would diverge at t = 0)")
+        if max(abs(math.radians(r)) for r in ini.rates_deg_s) > lim.max_rate_rad_s:
+            raise ConfigError("initial.rates_deg_s", list(ini.rates_deg_s),
+                              f"each rate must be <= limits.max_rate_rad_s = "
+                              f"{lim.max_rate_rad_s:g} rad/s (the flight would diverge at t = 0)")
+        dist = self.disturbance
+        A = np.asarray(dist.A)
+        dt_max = max(self.simulation.dt_s, tdt)
+        if float(np.abs(A).sum(axis=0).max()) * dt_max > 700.0:  # ||exp(A dt)|| <= e^700
+            raise ConfigError("disturbance.A", "(matrix)",
+                              f"its entries are too large for the integration step: "
+                              f"||A||_1 x dt must be <= 700 at dt = {dt_max} s (exp(A dt) "
+                              "would overflow)")
+        if self.observer.enabled:
+            with np.errstate(all="ignore"):
+                Lv = self.observer.gain_matrix(A, np.asarray(dist.C))
+            if not np.all(np.isfinite(Lv)):
+                raise ConfigError("observer.poles", list(self.observer.poles),
+                                  "the observer gains they give overflow; choose poles closer "
+                                  "to 0")
+        if dist.enabled and dist.t_on_s >= d:
+            raise ConfigError("disturbance.t_on_s", dist.t_on_s,
+                              f"must be < simulation.duration_s = {d} s when the disturbance is "
+                              "enabled (it would never act)")
 
     # Derived quantities ---------------------------------------------------------------------
     @property
@@ -624,14 +761,16 @@ def scenario_from_dict(data: dict, base_dir: Path | None = None) -> Scenario:
         if key not in allowed:
             raise ConfigError(key, data[key], f"unknown key; allowed: {', '.join(sorted(allowed))}")
     if "name" in data:
-        if not isinstance(data["name"], str):
-            raise ConfigError("name", data["name"], "must be a string")
-        kwargs["name"] = data["name"]
+        kwargs["name"] = check_name("name", data["name"])
     if "description" in data:
-        kwargs["description"] = str(data["description"])
+        if not isinstance(data["description"], str):
+            raise ConfigError("description", data["description"], "must be a string")
+        kwargs["description"] = data["description"]
     veh = data.get("vehicle")
     if veh is not None:
         if isinstance(veh, str):
+            if not veh:
+                raise ConfigError("vehicle", veh, "must be a vehicle file path or a table")
             p = Path(veh)
             if base_dir is not None and not p.is_absolute():
                 p = base_dir / p
@@ -639,6 +778,8 @@ def scenario_from_dict(data: dict, base_dir: Path | None = None) -> Scenario:
         elif isinstance(veh, dict):
             base = {}
             if "file" in veh:
+                if not isinstance(veh["file"], str) or not veh["file"]:
+                    raise ConfigError("vehicle.file", veh["file"], "must be a file path")
                 p = Path(veh["file"])
                 if base_dir is not None and not p.is_absolute():
                     p = base_dir / p
@@ -664,9 +805,24 @@ def scenario_from_dict(data: dict, base_dir: Path | None = None) -> Scenario:
             st = v.get("set", {})
             if not isinstance(st, dict):
                 raise ConfigError(f"variants[{i}].set", st, "must be a table of dotted keys")
-            out.append(Variant(name=str(v["name"]), set=tuple(_flatten(st).items())))
+            out.append(Variant(name=check_name(f"variants[{i}].name", v["name"]),
+                               set=tuple(_flatten(st).items())))
         kwargs["variants"] = tuple(out)
-    return Scenario(**kwargs)
+    sc = Scenario(**kwargs)
+    check_variants(sc)
+    return sc
+
+
+def check_variants(sc: Scenario) -> None:
+    """Apply each variant's overrides to the base scenario: a bad one is a ConfigError now,
+    before any flight is run or written."""
+    base = dataclasses.replace(sc, variants=()) if sc.variants else sc
+    for i, v in enumerate(sc.variants):
+        try:
+            apply_overrides(base, dict(v.set))
+        except ConfigError as exc:
+            raise ConfigError(f"variants[{i}] ({v.name}): {exc.field}", exc.value,
+                              exc.allowed) from None
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
@@ -730,6 +886,7 @@ def apply_overrides(sc: Scenario, overrides: dict) -> Scenario:
     new = scenario_from_dict(data)
     if variants is not None:
         new = dataclasses.replace(new, variants=sc.variants)
+        check_variants(new)
     return new
 
 
