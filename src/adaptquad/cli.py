@@ -1,7 +1,8 @@
 """Command-line interface: ``adaptquad scenarios | simulate | tune | reproduce | bench``.
 
-:func:`main` takes the argument list and returns the exit status (0 success, 2 bad input or an
-existing result folder, 1 other errors, 130 interrupted); it never raises for user errors.
+:func:`main` takes the argument list and returns the exit status (0 success, 2 bad input, an
+output folder that holds other results or is in use, 1 other errors, 130 interrupted); it never
+raises for user errors.
 Errors are one line on stderr, ``adaptquad: error: <message>``. A diverging flight is a result
 (printed with its status), not an error. ``--quiet`` silences stdout and the progress bars;
 bars are also off when stderr is not a terminal.
@@ -71,6 +72,15 @@ def parse_sets(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
+def _out_dir(args, default: Path) -> Path:
+    """``--out`` (not empty), else the default folder."""
+    if args.out is None:
+        return default
+    if not args.out.strip():
+        raise ConfigError("--out", args.out, "must be a folder path")
+    return Path(args.out)
+
+
 def _load(source: str, sets: dict[str, Any]):
     from .scenario import apply_overrides, load_scenario
 
@@ -137,7 +147,8 @@ def _cmd_scenarios(args, con: _Console) -> int:
 
 
 def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
-    from .results import check_out_dir, now_iso, write_flight
+    from .outdir import open_output
+    from .results import now_iso, write_flight
     from .scenario import apply_overrides
     from .simulate import simulate
 
@@ -156,16 +167,18 @@ def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
             flights.append((name, dataclasses.replace(vsc, variants=())))
     elif args.variant:
         raise ConfigError("--variant", args.variant[0], f"{sc.name} has no variants")
-    out = Path(args.out) if args.out else Path("adaptquad-out") / sc.name
-    check_out_dir(out, args.force)
+    out = _out_dir(args, Path("adaptquad-out") / sc.name)
     command = [PROG, *argv]
-    for name, fsc in flights:
-        folder = out if name is None else out / name
-        started = now_iso()
-        result = simulate(fsc)
-        write_flight(result, folder, command=command, force=args.force, started=started,
-                     warn=con.warn)
-        con.out(_flight_line(sc.name if name is None else f"{sc.name}/{name}", result, folder))
+    with open_output(out, "simulate", force=args.force) as claim:
+        for name, fsc in flights:
+            folder = out if name is None else out / name
+            started = now_iso()
+            result = simulate(fsc)
+            write_flight(result, folder, command=command, force=args.force, started=started,
+                         warn=con.warn)
+            con.out(_flight_line(sc.name if name is None else f"{sc.name}/{name}", result,
+                                 folder))
+        claim.complete()
     return 0
 
 
@@ -173,6 +186,7 @@ _TUNING_FLAGS = ("subregions", "particles", "iterations", "seed")
 
 
 def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
+    from .outdir import open_output
     from .results import now_iso, provenance, write_json
 
     sets = parse_sets(args.set)
@@ -183,22 +197,25 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
     sc = _load(args.scenario, sets)
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", args.workers, "must be an integer >= 1")
-    out = Path(args.out) if args.out else Path("adaptquad-out") / f"{sc.name}-tune"
+    out = _out_dir(args, Path("adaptquad-out") / f"{sc.name}-tune")
     from .objective import tune_scenario
 
     started = now_iso()
     n_sub = sc.tuning.subregions ** len(sc.tuning.parameters)
-    progress, close = _progress_bar(con, f"tune {sc.name}", n_sub)
-    try:
-        result = tune_scenario(sc, out, workers=args.workers, dask=args.dask,
-                               progress=progress, force=args.force)
-    finally:
-        close()
-    data = result.to_json_dict()
-    write_json(out / "result.json", data)
-    write_json(out / "provenance.json",
-               provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
-                          started=started))
+    with open_output(out, "tune", force=args.force, resume=True, rerun_complete=True) as claim:
+        progress, close = _progress_bar(con, f"tune {sc.name}", n_sub)
+        try:
+            result = tune_scenario(sc, out, workers=args.workers, dask=args.dask,
+                                   progress=progress, force=args.force)
+        finally:
+            close()
+        claim.begin()
+        data = result.to_json_dict()
+        write_json(out / "result.json", data)
+        write_json(out / "provenance.json",
+                   provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
+                              started=started))
+        claim.complete()
     gains = data.get("best_gains") if isinstance(data, dict) else None
     cost = data.get("best_cost") if isinstance(data, dict) else None
     gains_text = ", ".join(f"{k} = {v:.6g}" for k, v in gains.items()) if gains else "?"
@@ -208,7 +225,7 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
 
 
 def _cmd_reproduce(args, con: _Console, argv: list[str]) -> int:
-    out = Path(args.out) if args.out else Path("reproduction")
+    out = _out_dir(args, Path("reproduction"))
     from .report import reproduce
 
     path = reproduce(out, quick=args.quick, progress=con.bars, force=args.force)
@@ -261,7 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "(value in TOML syntax; repeatable)")
         sp.add_argument("--out", metavar="DIR", help="output folder")
         sp.add_argument("--force", action="store_true",
-                        help="overwrite results already in the output folder")
+                        help="replace the content of the output folder (results of any earlier "
+                             "run; never merged with them)")
 
     sp = sub.add_parser("simulate", parents=[quiet], help="run a scenario's flight(s)",
                         description="Run the flight of a scenario, or each of its variants "
@@ -290,7 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "tables and a report into one folder (default: reproduction).")
     sp.add_argument("--out", metavar="DIR", help="output folder")
     sp.add_argument("--quick", action="store_true", help="a reduced, fast run")
-    sp.add_argument("--force", action="store_true", help="overwrite an existing reproduction")
+    sp.add_argument("--force", action="store_true",
+                    help="replace an existing reproduction (its folder's content)")
 
     sp = sub.add_parser("bench", parents=[quiet], help="benchmark the batch kernel",
                         description="Time the compiled batch simulation.")

@@ -28,6 +28,14 @@ class ResultExistsError(AdaptquadError):
     """An output folder already holds results and overwriting was not asked for."""
 
 
+class FolderInUseError(ResultExistsError):
+    """Another adaptquad run holds the lock of the output folder."""
+
+
+class AdaptquadWarning(UserWarning):
+    """Something the user should know that is not an error (e.g. a checkpoint recomputed)."""
+
+
 MAX_VALUE_REPR = 120
 
 

@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ResultExistsError
 from .fileio import write_atomic
 from .scenario import OUTPUTS, load_scenario
 
@@ -130,18 +129,26 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
               settings: tuple[int, ...] = (0, 1, 2, 3), workers: int | None = None) -> Path:
     """Run the whole reproduction into ``out_dir``; return the path of REPORT.md.
 
-    An existing folder is resumed (finished tuning subregions are kept) unless it holds a
-    finished report and ``force`` is false, in which case ResultExistsError is raised.
+    An interrupted reproduction is resumed (finished tuning subregions are kept); a finished
+    one raises ResultExistsError unless ``force`` is true, which replaces the folder's content.
+    The folder follows the output-folder protocol of :mod:`adaptquad.outdir`.
     """
+    from .outdir import open_output
+
+    out = Path(out_dir)
+    with open_output(out, "reproduce", force=force, resume=True) as folder:
+        path = _reproduce(out, quick, progress, budget, settings, workers)
+        folder.complete()
+    return path
+
+
+def _reproduce(out: Path, quick: bool, progress: bool, budget: Budget | None,
+               settings: tuple[int, ...], workers: int | None) -> Path:
     from . import plots
     from .objective import tune_scenario
     from .simulate import simulate
 
-    out = Path(out_dir)
     report_path = out / "REPORT.md"
-    if report_path.exists() and not force:
-        raise ResultExistsError(f"{out} already holds a finished reproduction; pass --force to "
-                                f"run it again")
     out.mkdir(parents=True, exist_ok=True)
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)

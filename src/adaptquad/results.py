@@ -18,8 +18,10 @@ A flight folder holds
     package, Python, NumPy and Numba versions, command line, scenario name, seed, start and end
     time (ISO 8601), host name and CPU.
 
-Every file is written atomically (temporary file in the same folder, then ``os.replace``).
-Nothing is overwritten unless ``force=True``.
+Every file is written atomically (temporary file in the same folder, then ``os.replace``), and
+the folder follows the protocol of :mod:`adaptquad.outdir`: ``manifest.json`` says whether it is
+complete, ``force=True`` replaces the folder's content (never merges with it), an interrupted
+run's folder is replaced by a rerun, and nothing else is overwritten.
 """
 
 from __future__ import annotations
@@ -238,22 +240,25 @@ def write_flight(result, out_dir: str | os.PathLike[str], *, command=None, force
     go into ``provenance.json``. ``warn`` receives warning lines (e.g. figures skipped).
 
     Raises :class:`ResultExistsError` if the folder already holds results and ``force`` is
-    false.
+    false (see :mod:`adaptquad.outdir`; ``force`` replaces the folder's content).
     """
+    from .outdir import open_output
     from .performance import flight_metrics
     from .scenario import scenario_to_dict, to_toml
 
-    d = check_out_dir(out_dir, force)
     started = started or now_iso()
-    d.mkdir(parents=True, exist_ok=True)
     sc = result.scenario
-    write_text(d / "scenario.toml", to_toml(scenario_to_dict(sc)))
-    write_json(d / "metrics.json", flight_metrics(result))
-    _write_csv(d / "trajectory.csv", result)
-    _write_npz(d / "trajectory.npz", result)
-    _, warning = _write_figures(result, d)
-    if warning and warn is not None:
-        warn(warning)
-    write_json(d / "provenance.json",
-               provenance(command=command, scenario=sc.name, seed=seed, started=started))
+    with open_output(out_dir, "simulate", force=force) as folder:
+        d = check_out_dir(folder.path, force)
+        d.mkdir(parents=True, exist_ok=True)
+        write_text(d / "scenario.toml", to_toml(scenario_to_dict(sc)))
+        write_json(d / "metrics.json", flight_metrics(result))
+        _write_csv(d / "trajectory.csv", result)
+        _write_npz(d / "trajectory.npz", result)
+        _, warning = _write_figures(result, d)
+        if warning and warn is not None:
+            warn(warning)
+        write_json(d / "provenance.json",
+                   provenance(command=command, scenario=sc.name, seed=seed, started=started))
+        folder.complete()
     return d

@@ -27,10 +27,14 @@ Output folder (``out_dir``)
     ``spec.json`` (written first), ``subregions/NNNN.json`` + ``subregions/NNNN.npz`` (one
     per finished subregion, each written atomically: temporary file then ``os.replace``; the
     ``.npz`` holds ``positions`` (iters+1, n, dim) and ``costs`` (iters+1, n); the ``.json`` is
-    written last and marks the subregion finished) and ``result.json`` at the end. Calling
+    written last and marks the subregion finished) and ``result.json`` at the end, inside the
+    output-folder protocol of :mod:`adaptquad.outdir` (manifest, lock). Calling
     :func:`run_tuning` again on the folder with the same spec loads the finished subregions and
     runs only the others. ``chunk_size`` is not part of the spec's identity (it does not change
-    results).
+    results). Both files of a subregion carry ``spec_sha256``, the hash of the spec's identity;
+    on load a subregion is used only if both hashes match and its record agrees with its own
+    arrays (shapes, box, history = running minimum of the costs, best cost and position);
+    otherwise it is reported (one warning line) and recomputed.
 
 JSON and non-finite numbers
     JSON has no inf/nan, so non-finite floats (e.g. the best cost of a subregion where every
@@ -40,10 +44,12 @@ JSON and non-finite numbers
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
 import shutil
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -51,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError, ResultExistsError
+from .errors import AdaptquadWarning, ConfigError, ResultExistsError
 from .fileio import write_atomic
 from .parallel import Executor, SerialExecutor
 from .pso import ParticleSwarm, PSOResult, _check_int, _check_real, check_box
@@ -209,6 +215,12 @@ class TuningSpec:
         del d["chunk_size"]
         return d
 
+    def identity_sha256(self) -> str:
+        """SHA-256 of :meth:`identity` (canonical JSON); every checkpoint file carries it."""
+        text = json.dumps(self.identity(), sort_keys=True, separators=(",", ":"),
+                          allow_nan=False)
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
     def subregions(self) -> list[tuple[np.ndarray, np.ndarray]]:
         return split_box(self.lower, self.upper, self.k)
 
@@ -324,6 +336,7 @@ class TuningResult:
             "n_evaluations": self.n_evaluations,
             "seed": self.seed,
             "spec": self.spec.identity(),
+            "spec_sha256": self.spec.identity_sha256(),
             "subregions": [s.to_json_dict(full=False) for s in self.subregions],
         }
 
@@ -384,75 +397,171 @@ def _sub_paths(out_dir: Path, i: int) -> tuple[Path, Path]:
     return d / f"{i:04d}.json", d / f"{i:04d}.npz"
 
 
-def _save_subregion(out_dir: Path, r: SubregionResult) -> None:
+def _save_subregion(out_dir: Path, r: SubregionResult, spec_sha256: str = "") -> None:
     jpath, npath = _sub_paths(out_dir, r.index)
 
     def write_npz(fh: Any) -> None:
-        np.savez(fh, positions=r.pso.history_positions, costs=r.pso.history_costs)
+        np.savez(fh, positions=r.pso.history_positions, costs=r.pso.history_costs,
+                 spec_sha256=np.array(spec_sha256))
 
     write_atomic(npath, write_npz, mode="wb")
-    _write_json(jpath, r.to_json_dict())  # last: marks the subregion finished
+    d = r.to_json_dict()
+    d["spec_sha256"] = spec_sha256
+    _write_json(jpath, d)  # last: marks the subregion finished
 
 
 def _load_subregion(out_dir: Path, spec: TuningSpec, i: int) -> SubregionResult | None:
-    """A finished subregion from disk, or None if absent, incomplete or inconsistent."""
+    """A finished subregion from disk, or None if absent, incomplete or not trustworthy."""
+    return _check_subregion(out_dir, spec, i)[0]
+
+
+def _num(v: Any) -> float:
+    """A float written by this module: a number or "inf", "-inf", "nan" (else ValueError)."""
+    if isinstance(v, bool) or not isinstance(v, int | float | str):
+        raise ValueError(v)
+    if isinstance(v, str) and v not in ("inf", "-inf", "nan"):
+        raise ValueError(v)
+    return float(v)
+
+
+def _check_subregion(out_dir: Path, spec: TuningSpec, i: int
+                     ) -> tuple[SubregionResult | None, str | None]:
+    """``(result, None)`` for a trustworthy checkpoint, ``(None, None)`` if there is none
+    (never run, or killed between its two writes), ``(None, reason)`` if it is corrupt or
+    belongs to another spec. Nothing in the files is trusted that is not checked: the spec
+    identity of both files, every key and type, the shapes, the box, and the bests and the
+    history against the stored costs."""
+    from .fileio import read_json
+
     jpath, npath = _sub_paths(out_dir, i)
-    if not (jpath.is_file() and npath.is_file()):
-        return None
+    if not jpath.exists():
+        return None, None
+    if not npath.exists():
+        return None, f"{npath.name} is missing"
     try:
-        d = json.loads(jpath.read_text())
-        with np.load(npath) as z:
+        d = read_json(jpath, jpath.name, limit=64 << 20)
+    except ConfigError as exc:
+        return None, exc.allowed
+    if not isinstance(d, dict):
+        return None, f"{jpath.name} is not a JSON object"
+    sid = spec.identity_sha256()
+    if "spec_sha256" not in d:
+        return None, f"{jpath.name} carries no spec identity (written by an older adaptquad)"
+    if d["spec_sha256"] != sid:
+        return None, f"{jpath.name} belongs to another tuning spec"
+    try:
+        with open(npath, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             positions, costs = z["positions"], z["costs"]
-    except (OSError, ValueError, KeyError):
-        return None
+            zid = str(z["spec_sha256"]) if "spec_sha256" in z.files else None
+    except Exception as exc:  # a damaged .npz raises BadZipFile, EOFError, zlib.error, ...
+        return None, f"{npath.name} cannot be read ({type(exc).__name__})"
+    if zid != sid:
+        return None, f"{npath.name} belongs to another tuning spec"
     lo, hi = split_box(spec.lower, spec.upper, spec.k)[i]
     expected = [[float(a), float(b)] for a, b in zip(lo, hi, strict=True)]
     shape = (spec.max_iter + 1, spec.n_particles)
-    if (
-        d.get("index") != i
-        or d.get("bounds") != expected
-        or positions.shape != (*shape, spec.dim)
-        or costs.shape != shape
-    ):
-        return None
+    if (positions.dtype != np.float64 or costs.dtype != np.float64
+            or positions.shape != (*shape, spec.dim) or costs.shape != shape):
+        return None, f"{npath.name} has arrays of the wrong shape or type"
+    if not (np.all(np.isfinite(positions)) and np.all(positions >= lo)
+            and np.all(positions <= hi)) or np.any(np.isnan(costs)) \
+            or np.any(costs == -np.inf):
+        return None, f"{npath.name} holds positions outside the subregion or invalid costs"
+    try:
+        for key in ("index", "bounds", "best_position", "best_cost", "n_evaluations",
+                    "history", "nit", "names"):
+            if key not in d:
+                return None, f"{jpath.name} lacks {key!r}"
+        if type(d["index"]) is not int or d["index"] != i:
+            return None, f"{jpath.name} holds another index"
+        if d["bounds"] != expected or d["names"] != list(spec.names):
+            return None, f"{jpath.name} holds other bounds or names"
+        pos = d["best_position"]
+        if not isinstance(pos, list) or len(pos) != spec.dim:
+            return None, f"{jpath.name} best_position is not a list of {spec.dim} numbers"
+        best_x = np.array([_num(v) for v in pos])
+        best = _num(d["best_cost"])
+        if not isinstance(d["history"], list):
+            return None, f"{jpath.name} history is not a list"
+        history = np.array([_num(v) for v in d["history"]])
+        for key, want in (("nit", spec.max_iter),
+                          ("n_evaluations", spec.n_particles * (spec.max_iter + 1))):
+            if type(d[key]) is not int or d[key] != want:
+                return None, f"{jpath.name} {key} is not {want}"
+        message = d.get("message", "")
+        if not isinstance(message, str):
+            return None, f"{jpath.name} message is not a string"
+    except (ValueError, TypeError):  # from _num
+        return None, f"{jpath.name} holds a number of the wrong type"
+    # the record must agree with its own arrays
+    running = np.minimum.accumulate(costs.min(axis=1))
+    if history.shape != running.shape or not np.array_equal(history, running):
+        return None, f"{jpath.name} history does not match the costs in {npath.name}"
+    if best != running[-1]:
+        return None, f"{jpath.name} best_cost does not match the costs in {npath.name}"
+    if math.isfinite(best):
+        hits = positions[costs == best]
+        found = bool(np.any(np.all(hits == best_x, axis=1)))
+    else:
+        found = bool(np.array_equal(positions[0, 0], best_x))
+    if not found:
+        return None, f"{jpath.name} best_position is not where {npath.name} has best_cost"
     pso = PSOResult(
-        x=np.array(d["best_position"], dtype=float),
-        fun=json_float(d["best_cost"]),
-        nit=int(d["nit"]),
-        nfev=int(d["n_evaluations"]),
-        history_best_cost=np.array([json_float(v) for v in d["history"]]),
+        x=best_x,
+        fun=best,
+        nit=spec.max_iter,
+        nfev=spec.n_particles * (spec.max_iter + 1),
+        history_best_cost=history,
         history_positions=positions,
         history_costs=costs,
-        message=d.get("message", ""),
-        success=bool(math.isfinite(json_float(d["best_cost"]))),
+        message=message,
+        success=bool(math.isfinite(best)),
     )
-    return SubregionResult(i, spec.names, lo, hi, pso)
+    return SubregionResult(i, spec.names, lo, hi, pso), None
 
 
-def _prepare_dir(out_dir: Path, spec: TuningSpec, force: bool) -> None:
+def _prepare_dir(out_dir: Path, spec: TuningSpec, force: bool,
+                 warn: Callable[[str], Any] | None = None,
+                 begin: Callable[[], Any] | None = None) -> None:
+    from .fileio import read_json
+
     spec_path = out_dir / "spec.json"
     ours = [spec_path, out_dir / "result.json", out_dir / "subregions"]
     if spec_path.exists():
         try:
-            old = TuningSpec.from_json_dict(json.loads(spec_path.read_text())).identity()
-        except (OSError, ValueError, TypeError):
+            old = TuningSpec.from_json_dict(read_json(spec_path, "spec.json")).identity()
+        except (ConfigError, TypeError, ValueError, AttributeError):
             old = None
-        if old != spec.identity():
+            _warn(warn, f"{spec_path} is corrupt; it is written again, and every subregion "
+                        "checkpoint is checked against the spec it carries")
+        if old is not None and old != spec.identity():
             if not force:
                 raise ResultExistsError(
                     f"{out_dir} holds a tuning run with a different spec ({spec_path}); "
                     "use another folder, or force=True (--force) to delete it and start over"
                 )
             _clear(ours)
-    elif any(p.exists() for p in ours[1:]):
+    elif (out_dir / "subregions").exists():
+        _warn(warn, f"{spec_path} is missing; it is written again, and every subregion "
+                    "checkpoint is checked against the spec it carries")
+    elif (out_dir / "result.json").exists():
         if not force:
             raise ResultExistsError(
                 f"{out_dir} holds tuning results without a spec.json; use another folder, "
                 "or force=True (--force) to delete them"
             )
         _clear(ours)
+    if begin is not None:
+        begin()
     out_dir.mkdir(parents=True, exist_ok=True)
     _write_json(spec_path, spec.to_json_dict())
+
+
+def _warn(warn: Callable[[str], Any] | None, message: str) -> None:
+    if warn is not None:
+        warn(message)
+    else:
+        warnings.warn(message, AdaptquadWarning, stacklevel=3)
 
 
 def _clear(paths: Sequence[Path]) -> None:
@@ -472,6 +581,7 @@ def run_tuning(
     progress: Callable[[int, int], Any] | None = None,
     *,
     force: bool = False,
+    warn: Callable[[str], Any] | None = None,
 ) -> TuningResult:
     """Search every subregion of ``spec`` and return the global best (Remark 2).
 
@@ -492,26 +602,56 @@ def run_tuning(
         ``progress(n_done, n_total)`` after each finished subregion (``n_done`` counts
         subregions loaded from ``out_dir`` too).
     force : bool
-        Delete a previous run with a different spec found in ``out_dir`` instead of raising.
+        Delete everything in ``out_dir`` first (a previous run of any spec) instead of
+        resuming or raising.
+    warn : callable, optional
+        ``warn(line)`` for checkpoints that cannot be trusted (corrupt, truncated, of another
+        spec): they are recomputed. Default: :func:`warnings.warn` with
+        :class:`~adaptquad.errors.AdaptquadWarning` (the CLI prints it as one line).
+
+    ``out_dir`` follows the output-folder protocol of :mod:`adaptquad.outdir` (manifest, lock,
+    ``force`` replaces the content). Every checkpoint file carries the SHA-256 of the spec's
+    identity and is verified on load against the spec and against its own arrays.
 
     Raises
     ------
     ResultExistsError
-        ``out_dir`` holds a run of a different spec and ``force`` is false.
+        ``out_dir`` holds a run of a different spec (or another command's results) and
+        ``force`` is false; :class:`~adaptquad.errors.FolderInUseError` if another run is
+        writing it.
     KeyboardInterrupt
         Re-raised after the executor's tasks are stopped; finished subregions stay on disk.
     """
     if not isinstance(spec, TuningSpec):
         raise ConfigError("spec", type(spec).__name__, "must be a TuningSpec")
+    if out_dir is None:
+        return _run_tuning(spec, objective, None, executor, progress, force, warn)
+    from .outdir import open_output
+
+    with open_output(out_dir, "tune", force=force, resume=True, rerun_complete=True) as folder:
+        result = _run_tuning(spec, objective, folder, executor, progress, force, warn)
+        folder.complete()
+    return result
+
+
+def _run_tuning(spec, objective, folder, executor, progress, force, warn) -> TuningResult:
     total = spec.n_subregions
     done: dict[int, SubregionResult] = {}
-    path = Path(out_dir) if out_dir is not None else None
+    path = folder.path if folder is not None else None
+    sid = spec.identity_sha256()
     if path is not None:
-        _prepare_dir(path, spec, force)
+        _prepare_dir(path, spec, force, warn=warn, begin=folder.begin)
+        bad = []
         for i in range(total):
-            r = _load_subregion(path, spec, i)
+            r, problem = _check_subregion(path, spec, i)
             if r is not None:
                 done[i] = r
+            elif problem is not None:
+                bad.append(f"{i:04d}: {problem}")
+        if bad:
+            shown = "; ".join(bad[:3]) + (f"; and {len(bad) - 3} more" if len(bad) > 3 else "")
+            _warn(warn, f"{len(bad)} subregion checkpoint(s) in {path / 'subregions'} cannot be "
+                        f"trusted and are recomputed ({shown})")
     todo = [i for i in range(total) if i not in done]
     chunks = [todo[j : j + spec.chunk_size] for j in range(0, len(todo), spec.chunk_size)]
     tasks = [(spec, objective, c) for c in chunks]
@@ -524,7 +664,7 @@ def run_tuning(
             for _, chunk_results in results:
                 for r in chunk_results:
                     if path is not None:
-                        _save_subregion(path, r)
+                        _save_subregion(path, r, sid)
                     done[r.index] = r
                     if progress is not None:
                         progress(len(done), total)
@@ -546,13 +686,19 @@ def load_tuning(out_dir: str | os.PathLike[str]) -> TuningResult:
     spec_path = path / "spec.json"
     if not spec_path.is_file():
         raise ConfigError("out_dir", str(path), "holds no spec.json (not a tuning folder)")
-    spec = TuningSpec.from_json_dict(json.loads(spec_path.read_text()))
+    from .fileio import read_json
+
+    try:
+        spec = TuningSpec.from_json_dict(read_json(spec_path, "spec.json"))
+    except (TypeError, AttributeError):
+        raise ConfigError("out_dir", str(path), "holds a corrupt spec.json") from None
     subs = []
     for i in range(spec.n_subregions):
-        r = _load_subregion(path, spec, i)
+        r, problem = _check_subregion(path, spec, i)
         if r is None:
             raise ConfigError(
-                "out_dir", str(path), f"subregion {i} is missing or incomplete: run it again"
+                "out_dir", str(path), f"subregion {i} is missing or incomplete"
+                f"{f' ({problem})' if problem else ''}: run it again"
             )
         subs.append(r)
     return _combine(spec, subs)
