@@ -362,6 +362,19 @@ def _gains_of(P_row: np.ndarray):
             P_row[K.P_KD:K.P_KD + 4], P_row[K.P_GAMMA2:K.P_GAMMA2 + 4])
 
 
+def bench_bytes(n_flights: int) -> int:
+    """Memory of :func:`run_bench` for ``n_flights``: two gain sets (parameter rows, their tiled
+    copy and the summaries, kept while the report is built) and the scipy baselines."""
+    return 4 * n_flights * (K.N_P + K.N_S) * 8 + 300_000_000
+
+
+def check_bench_memory(n_flights: int, field: str = "n_flights") -> None:
+    """Refuse (ConfigError naming ``field``) a benchmark that cannot fit in memory."""
+    from .memory import check
+
+    check(bench_bytes(n_flights), field, n_flights, "benchmark fewer flights")
+
+
 def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
               baseline_flights: int = 3, duration_s: float | None = None,
               repeats: int = 5, n_flights_1thread: int | None = 64,
@@ -376,6 +389,7 @@ def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
     ``as_json`` only keeps the dict JSON-serialisable (it always is); the CLI prints it.
     """
     del as_json  # the dict is plain JSON either way
+    check_bench_memory(n_flights)
     t_start = time.perf_counter()
 
     def log(msg):

@@ -150,7 +150,7 @@ def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
     from .outdir import open_output
     from .results import now_iso, write_flight
     from .scenario import apply_overrides
-    from .simulate import simulate
+    from .simulate import check_flight_memory, simulate
 
     sc = _load(args.scenario, parse_sets(args.set))
     flights = [(None, sc)]
@@ -168,6 +168,8 @@ def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
     elif args.variant:
         raise ConfigError("--variant", args.variant[0], f"{sc.name} has no variants")
     out = _out_dir(args, Path("adaptquad-out") / sc.name)
+    for _, fsc in flights:  # every flight's memory, before the folder is touched
+        check_flight_memory(fsc)
     command = [PROG, *argv]
     with open_output(out, "simulate", force=args.force) as claim:
         for name, fsc in flights:
@@ -198,8 +200,9 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", args.workers, "must be an integer >= 1")
     out = _out_dir(args, Path("adaptquad-out") / f"{sc.name}-tune")
-    from .objective import tune_scenario
+    from .objective import check_tuning_memory, tune_scenario
 
+    check_tuning_memory(sc, args.workers, "--workers")
     started = now_iso()
     n_sub = sc.tuning.subregions ** len(sc.tuning.parameters)
     with open_output(out, "tune", force=args.force, resume=True, rerun_complete=True) as claim:
@@ -238,6 +241,8 @@ def _cmd_bench(args, con: _Console, argv: list[str]) -> int:
         raise ConfigError("--flights", args.flights, "must be an integer >= 1")
     from . import bench
 
+    if args.flights is not None and hasattr(bench, "check_bench_memory"):
+        bench.check_bench_memory(args.flights, "--flights")
     kwargs: dict[str, Any] = {"as_json": args.json}
     if args.flights is not None:
         kwargs["n_flights"] = args.flights

@@ -98,14 +98,69 @@ def tuning_spec(sc: Scenario):
     )
 
 
+# memory of one worker process with numpy, numba and the kernel loaded (measured: ~185 MB)
+WORKER_BYTES = 250e6
+
+
+def check_tuning_memory(sc: Scenario, workers: int | None = None,
+                        workers_field: str = "workers") -> None:
+    """Refuse, before anything is allocated, a tuning run that cannot fit in memory.
+
+    Per task (one objective call over ``chunk_size`` swarms): the kernel's parameter and summary
+    rows; per subregion: the PSO history (positions and costs of every iteration), kept for every
+    subregion by the parent; per worker process: ``WORKER_BYTES``. The error names the field
+    that dominates the estimate.
+    """
+    from .memory import as_float, check
+
+    t = sc.tuning
+    dim = len(t.parameters)
+    n_sub = t.subregions ** dim
+    chunk = min(t.chunk_size, n_sub)
+    rows = chunk * t.particles
+    task = rows * 8 * 2 * (K.N_P + K.N_S)
+    hist_one = (t.iterations + 1) * t.particles * (dim + 1) * 8
+    chunk_hist = 3 * chunk * hist_one
+    parent_hist = 2 * n_sub * hist_one
+    n_tasks = -(-n_sub // t.chunk_size)
+    n_workers = min(workers, n_tasks) if workers is not None and workers > 1 else 0
+    # (integers: a budget of 10**400 particles must not overflow a float before it is refused)
+    per_worker = task + chunk_hist
+    total = parent_hist + (n_workers * (WORKER_BYTES + per_worker) if n_workers else per_worker)
+    single = max(parent_hist, per_worker)
+    parts = {"workers": n_workers * WORKER_BYTES, "task": max(n_workers, 1) * task,
+             "history": parent_hist + max(n_workers, 1) * chunk_hist}
+    worst = max(parts, key=lambda k: parts[k])
+    if worst == "workers":
+        field, value, hint = workers_field, workers, "use fewer worker processes"
+    elif worst == "task":
+        field, value = "tuning.particles", t.particles
+        hint = "lower tuning.particles or tuning.chunk_size (swarms evaluated together)"
+    else:
+        ratios = {"tuning.particles": as_float(t.particles) / 8,
+                  "tuning.iterations": as_float(t.iterations + 1) / 101,
+                  "tuning.subregions": as_float(n_sub) / 125}
+        field = max(ratios, key=ratios.get)
+        value = {"tuning.particles": t.particles, "tuning.iterations": t.iterations,
+                 "tuning.subregions": t.subregions}[field]
+        hint = ("the search history (subregions x iterations x particles) is kept in memory; "
+                "lower tuning.particles, tuning.iterations or tuning.subregions")
+    check(total, field, value, hint, per_process_bytes=single)
+
+
 def tune_scenario(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None = None,
-                  dask: str | None = None, progress=None, force: bool = False):
-    """Tune a scenario's gains by the subregion PSO; resumable when ``out_dir`` is given."""
+                  dask: str | None = None, progress=None, force: bool = False, warn=None):
+    """Tune a scenario's gains by the subregion PSO; resumable when ``out_dir`` is given.
+
+    ``warn(line)`` receives a line for each group of checkpoints that cannot be trusted (they are
+    recomputed). The memory the run needs is checked first (ConfigError naming the field).
+    """
     from .parallel import make_executor
     from .tuning import run_tuning
 
+    check_tuning_memory(sc, workers)
     spec = tuning_spec(sc)
     objective = ScenarioObjective(sc)
     with make_executor(workers=workers, dask=dask) as ex:
         return run_tuning(spec, objective, out_dir=out_dir, executor=ex, progress=progress,
-                          force=force)
+                          force=force, warn=warn)

@@ -239,6 +239,29 @@ def _run(P: np.ndarray, sim_dt: float, ratio: int, n_steps: int, n_rec: int,
     return S, R
 
 
+def n_records(sc: Scenario) -> int:
+    """Recorded samples of a flight of ``sc`` (every record_every-th control sample)."""
+    sim = sc.simulation
+    n_ctrl = -(-sim.n_steps // sim.ratio)
+    return -(-n_ctrl // sim.record_every)
+
+
+# bytes per recorded sample: the kernel's record and the SimResult's copies (2 x N_R doubles);
+# writing adds the CSV table and its columns (2 x 55) and the figures' working arrays (~32)
+_FLIGHT_BYTES = 8 * 2 * K.N_R
+_WRITE_BYTES = 8 * (2 * 55 + 32)
+
+
+def check_flight_memory(sc: Scenario, writing: bool = True) -> None:
+    """Refuse (ConfigError naming simulation.duration_s) a flight whose record, and with
+    ``writing`` its result files, cannot fit in the memory this process can get."""
+    from .memory import check
+
+    per_sample = _FLIGHT_BYTES + (_WRITE_BYTES if writing else 0)
+    check(n_records(sc) * per_sample + 64e6, "simulation.duration_s", sc.simulation.duration_s,
+          "shorten the flight or raise simulation.record_every (records every n-th sample)")
+
+
 def simulate(sc: Scenario, gains: dict | None = None) -> SimResult:
     """Run one flight of a scenario with its trajectory recorded.
 
@@ -247,17 +270,17 @@ def simulate(sc: Scenario, gains: dict | None = None) -> SimResult:
     on the wall of a search box that includes 0 can be flown.
     """
     sim = sc.simulation
-    P = build_params(sc)
-    if gains:
-        set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float))
-    n_ctrl = -(-sim.n_steps // sim.ratio)
-    n_rec = -(-n_ctrl // sim.record_every)
+    n_rec = n_records(sc)
     if n_rec * K.N_R * 8 > MAX_RECORD_BYTES:
         from .errors import ConfigError
 
         raise ConfigError("simulation.record_every", sim.record_every,
                           f"the record would take {n_rec * K.N_R * 8 / 1e9:.1f} GB; raise "
                           f"record_every so that it stays below {MAX_RECORD_BYTES / 1e9:.0f} GB")
+    check_flight_memory(sc, writing=False)
+    P = build_params(sc)
+    if gains:
+        set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float))
     S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every)
     r = R[0]
     n = int(np.sum(np.isfinite(r[:, K.R_T])))
@@ -308,4 +331,4 @@ def simulate_batch(P: np.ndarray, sc: Scenario, dt: float | None = None,
 
 
 __all__ = ["simulate", "simulate_batch", "build_params", "set_gains", "SimResult", "Summary",
-           "OUTPUTS", "PARAMS"]
+           "OUTPUTS", "PARAMS", "n_records", "check_flight_memory"]
