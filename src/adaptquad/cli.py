@@ -1,8 +1,8 @@
 """Command-line interface: ``adaptquad scenarios | simulate | tune | reproduce | bench``.
 
-:func:`main` takes the argument list and returns the exit status (0 success, 2 bad input, an
-output folder that holds other results or is in use, 1 other errors, 130 interrupted); it never
-raises for user errors.
+The exit status of :func:`main`: 0 success, 2 bad input, an output folder that holds other results
+or is in use, 1 other errors, 130 interrupted (Ctrl-C, SIGTERM, SIGHUP); it never raises and
+never prints a traceback.
 Errors are one line on stderr, ``adaptquad: error: <message>``. A diverging flight is a result
 (printed with its status), not an error. ``--quiet`` silences stdout and the progress bars;
 bars are also off when stderr is not a terminal.
@@ -11,15 +11,17 @@ bars are also off when stderr is not a terminal.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from . import __version__
-from .errors import AdaptquadError, ConfigError
+from .errors import AdaptquadError, ConfigError, WorkerStartError
 
 PROG = "adaptquad"
 
@@ -327,6 +329,34 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread so that the run stops as on Ctrl-C (workers
+    terminated, folders left resumable)."""
+
+
+def _raise_terminated(signum, frame):  # noqa: ARG001 - signal handler signature
+    signal.signal(signum, signal.SIG_DFL)  # a second one ends the process at once
+    raise _Terminated(signal.Signals(signum).name)
+
+
+@contextlib.contextmanager
+def _signals_as_interrupts():
+    """SIGTERM and SIGHUP raise _Terminated while the command runs (main thread only)."""
+    saved = {}
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is None:
+            continue
+        try:
+            saved[sig] = signal.signal(sig, _raise_terminated)
+        except ValueError:  # not the main thread
+            pass
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI on ``argv`` (default ``sys.argv[1:]``); return the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -345,7 +375,11 @@ def main(argv: list[str] | None = None) -> int:
                 "reproduce": lambda: _cmd_reproduce(args, con, argv),
                 "bench": lambda: _cmd_bench(args, con, argv)}
     try:
-        return commands[args.command]()
+        with _signals_as_interrupts():
+            return commands[args.command]()
+    except WorkerStartError as exc:  # not bad input: a worker died or could not start
+        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
     except AdaptquadError as exc:  # ConfigError, ResultExistsError, ...
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -355,8 +389,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: error: the '{args.command}' command needs {exc.name}, which is not "
               "available in this installation", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; results written so far are kept", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        why = f" ({exc.args[0]})" if isinstance(exc, _Terminated) and exc.args else ""
+        print(f"{PROG}: interrupted{why}; results written so far are kept and a rerun resumes "
+              "or replaces them", file=sys.stderr)
         return 130
     except OSError as exc:
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
@@ -365,6 +401,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: error: the run is too large ({type(exc).__name__}: {_one_line(exc)}); "
               "reduce simulation.duration_s or raise simulation.dt_s / record_every",
               file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug: still one line, never a traceback on the terminal
+        print(f"{PROG}: error: internal error, please report it: {type(exc).__name__}: "
+              f"{_one_line(exc)}", file=sys.stderr)
         return 1
 
 

@@ -36,6 +36,10 @@ class AdaptquadWarning(UserWarning):
     """Something the user should know that is not an error (e.g. a checkpoint recomputed)."""
 
 
+class WorkerStartError(AdaptquadError):
+    """Worker processes could not start (e.g. a script without a ``__main__`` guard)."""
+
+
 MAX_VALUE_REPR = 120
 
 

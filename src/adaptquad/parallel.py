@@ -8,10 +8,25 @@ completes (not in submission order), so the caller can save every result at once
             save(i, res)
 
 ``fn`` and the tasks must be picklable (top-level functions / classes) for the process and
-Dask executors, and importable in the workers (Dask workers need adaptquad installed). Workers
-are started with "forkserver" (else "spawn"), never "fork", so a script using
-:class:`ProcessExecutor` needs the usual ``if __name__ == "__main__":`` guard. Tasks must be
-pure: the results never depend on the executor.
+Dask executors, and importable in the workers (Dask workers need adaptquad installed). Tasks
+must be pure: the results never depend on the executor.
+
+Start method and the main module: workers are started with "forkserver" (else "spawn"), not
+"fork" (numba's OpenMP threads do not survive a fork). Such workers normally import the caller's
+main module, which fails for a script without an ``if __name__ == "__main__":`` guard (the
+workers would run it again) and for code read from standard input. When neither ``fn`` nor any
+task refers to an object defined in ``__main__`` (adaptquad's own objective and tasks never do),
+the workers are started without importing it, so scripts without the guard, standard input and
+notebooks all work. When a task does refer to ``__main__`` (an objective class defined in the
+script), the workers are forked where that is safe (Linux, this process has no other thread and
+numba's threading layer has not started: nothing has been simulated in it yet), so they have
+``__main__`` without importing it; otherwise they import it, which needs the guard, and if they
+cannot start :class:`~adaptquad.errors.WorkerStartError` says what to do in one sentence.
+
+Workers die with their parent: each watches the parent process (a pidfd on Linux, else polling)
+and exits when it ends, even on SIGKILL, and a worker started directly by the parent also has
+``PR_SET_PDEATHSIG``. With the workers gone the forkserver and the resource tracker exit too.
+A pool never starts more workers than it has tasks.
 
 Closing: executors are context managers. Leaving the ``with`` block (normally, on an error or
 on ``KeyboardInterrupt``) cancels outstanding tasks and shuts the pool down; the process pool
@@ -22,18 +37,23 @@ not yet finished.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import multiprocessing
 import os
 import pickle
 import signal
+import sys
+import threading
 import traceback
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
-from .errors import ConfigError
+from .errors import ConfigError, WorkerStartError
 
 __all__ = [
     "Executor",
@@ -50,16 +70,72 @@ def numba_threads_per_worker(workers: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, workers))
 
 
-def _worker_init(n_threads: int) -> None:
-    """Process-pool initializer: limit numba threads, leave Ctrl-C to the parent process."""
+def _worker_init(n_threads: int, parent_pid: int | None = None) -> None:
+    """Process-pool initializer: die with the parent, limit numba threads, leave Ctrl-C to the
+    parent process, keep warnings off the terminal (statuses carry what happened)."""
+    if parent_pid is not None:
+        watch_parent(parent_pid)
     os.environ["NUMBA_NUM_THREADS"] = str(n_threads)
-    import sys
+    import warnings
 
+    warnings.simplefilter("ignore")
     numba = sys.modules.get("numba")
     if numba is not None:  # already imported (e.g. by a package __init__): lower it at run time
         numba.set_num_threads(min(n_threads, numba.config.NUMBA_NUM_THREADS))
     # The parent handles KeyboardInterrupt and terminates the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _set_pdeathsig() -> None:
+    """Linux: SIGKILL this process when the thread that started it exits."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # pragma: no cover - no prctl
+        pass
+
+
+def watch_parent(parent_pid: int) -> None:
+    """Exit this process as soon as process ``parent_pid`` ends (a daemon thread watches it).
+
+    On Linux a pidfd becomes readable when the process ends (no polling, no pid reuse); else
+    the pid is polled every 0.5 s. A direct child also gets ``PR_SET_PDEATHSIG``.
+    """
+    if os.getppid() == parent_pid:
+        _set_pdeathsig()
+    fd = None
+    try:
+        fd = os.pidfd_open(parent_pid)
+    except ProcessLookupError:
+        os._exit(1)  # the parent is gone already
+    except (AttributeError, OSError):  # no pidfd: poll
+        fd = None
+
+    def alive() -> bool:
+        try:
+            os.kill(parent_pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:  # pragma: no cover - exists, not ours
+            return True
+        return True
+
+    def watch() -> None:
+        import select
+        import time
+
+        if fd is not None:
+            select.select([fd], [], [])
+        else:
+            while alive():
+                time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="adaptquad-watch-parent", daemon=True).start()
 
 
 @dataclass
@@ -139,9 +215,113 @@ class SerialExecutor(Executor):
 
 
 def _mp_context() -> multiprocessing.context.BaseContext:
-    # Never "fork": numba's threading layer does not survive a fork.
+    # Not "fork" by default: numba's OpenMP threading layer does not survive a fork.
     methods = multiprocessing.get_all_start_methods()
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
+def _fork_is_safe() -> bool:
+    """Linux, no other thread in this process, and numba's threading layer not started (or a
+    fork-safe one): a forked child then starts its own threads and is sound."""
+    if not sys.platform.startswith("linux"):
+        return False
+    if "fork" not in multiprocessing.get_all_start_methods():  # pragma: no cover
+        return False
+    if threading.active_count() > 1:
+        return False
+    par = sys.modules.get("numba.np.ufunc.parallel")
+    if par is not None and getattr(par, "_is_initialized", False):
+        return getattr(par, "_threading_layer", None) in ("workqueue", "tbb")
+    return True
+
+
+class _MainFinder(pickle.Pickler):
+    """A pickler that notes whether the object refers to anything defined in ``__main__``."""
+
+    def __init__(self) -> None:
+        super().__init__(io.BytesIO(), protocol=pickle.HIGHEST_PROTOCOL)
+        self.found = False
+
+    def reducer_override(self, obj: Any) -> Any:
+        mod = getattr(obj, "__module__", None) if isinstance(obj, type) or callable(obj) \
+            else type(obj).__module__
+        if mod in ("__main__", "__mp_main__"):
+            self.found = True
+        return NotImplemented
+
+
+def _refers_to_main(obj: Any) -> bool:
+    finder = _MainFinder()
+    try:
+        finder.dump(obj)
+    except Exception:  # unpicklable: the pool reports it in its own words
+        return True
+    return finder.found
+
+
+def _main_importable() -> bool:
+    """True when workers could import the caller's main module (a file that exists, or -m)."""
+    main = sys.modules.get("__main__")
+    if getattr(getattr(main, "__spec__", None), "name", None):
+        return True
+    path = getattr(main, "__file__", None)
+    return bool(path) and os.path.isfile(path)
+
+
+@contextlib.contextmanager
+def _without_main(enabled: bool) -> Iterator[None]:
+    """While processes are started: do not make them import the caller's ``__main__``."""
+    if not enabled:
+        yield
+        return
+    from multiprocessing import spawn
+
+    original = spawn.get_preparation_data
+
+    def prep(name: str) -> dict:
+        d = original(name)
+        for key in ("init_main_from_name", "init_main_from_path", "main_path"):
+            d.pop(key, None)
+        return d
+
+    spawn.get_preparation_data = prep
+    try:
+        yield
+    finally:
+        spawn.get_preparation_data = original
+
+
+def _start_resource_tracker_quietly() -> None:
+    """Start multiprocessing's resource tracker with /dev/null as its stderr.
+
+    If this process is killed (SIGKILL) the tracker cleans up the pool's semaphores, and would
+    print "leaked semaphore" warnings on the terminal after the shell prompt. Only the fork of
+    the tracker sees the redirection (a few milliseconds); nothing else changes.
+    """
+    from multiprocessing import resource_tracker
+
+    if getattr(resource_tracker._resource_tracker, "_fd", None) is not None:
+        return  # already running
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        saved = os.dup(2)
+    except OSError:  # pragma: no cover - the pool starts the tracker itself then
+        return
+    try:
+        sys.stderr.flush()
+        os.dup2(devnull, 2)
+        resource_tracker.ensure_running()
+    except Exception:  # pragma: no cover - the pool starts it itself then
+        pass
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
+_START_HINT = ("the worker processes could not start: run a script that uses workers under "
+               "'if __name__ == \"__main__\":', and define objectives in an importable module "
+               "(not in standard input or an unguarded script)")
 
 
 class ProcessExecutor(Executor):
@@ -157,33 +337,64 @@ class ProcessExecutor(Executor):
             raise ConfigError("workers", workers, "must be an integer >= 1")
         self.workers = workers
         self._pool: ProcessPoolExecutor | None = None
+        self._pool_size = 0
 
     def __repr__(self) -> str:
         return f"ProcessExecutor(workers={self.workers})"
 
-    def _get_pool(self) -> ProcessPoolExecutor:
+    def _get_pool(self, n_tasks: int | None = None, needs_main: bool = False
+                  ) -> ProcessPoolExecutor:
+        """The pool, with at most ``min(workers, n_tasks)`` processes (started on demand).
+
+        ``needs_main``: the tasks refer to objects of ``__main__``; the workers are then forked
+        where that is safe (they have ``__main__`` without importing it), else they import it.
+        """
+        size = self.workers if n_tasks is None else max(1, min(self.workers, n_tasks))
+        if self._pool is not None and self._pool_size < size:
+            self.close()  # a larger batch than the pool was made for: grow it
         if self._pool is None:
+            ctx = multiprocessing.get_context("fork") if needs_main and _fork_is_safe() \
+                else _mp_context()
+            if ctx.get_start_method() != "fork":
+                _start_resource_tracker_quietly()
             self._pool = ProcessPoolExecutor(
-                max_workers=self.workers,
-                mp_context=_mp_context(),
+                max_workers=size,
+                mp_context=ctx,
                 initializer=_worker_init,
-                initargs=(numba_threads_per_worker(self.workers),),
+                initargs=(numba_threads_per_worker(size), os.getpid()),
             )
+            self._pool_size = size
         return self._pool
 
     def map_unordered(
         self, fn: Callable[[Any], Any], tasks: Iterable[Any]
     ) -> Iterator[tuple[int, Any]]:
-        pool = self._get_pool()
+        tasks = list(tasks)
+        if not tasks:
+            return
+        needs_main = _refers_to_main((fn, tasks))
+        pool = self._get_pool(len(tasks), needs_main)
         run = partial(_run_task, fn)
-        futures: dict[Future, int] = {pool.submit(run, t): i for i, t in enumerate(tasks)}
+        hide = not needs_main or not _main_importable()
+        with _without_main(hide):
+            futures: dict[Future, int] = {pool.submit(run, t): i for i, t in enumerate(tasks)}
         pending = set(futures)
         finished = False
+        n_done = 0
         try:
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in sorted(done, key=futures.__getitem__):
-                    yield futures[fut], _unwrap(fut.result())
+                    try:
+                        result = fut.result()
+                    except BrokenProcessPool:
+                        if n_done == 0:
+                            raise WorkerStartError(_START_HINT) from None
+                        raise WorkerStartError(
+                            "a worker process died (killed, or out of memory); finished "
+                            "results are kept, run again to resume") from None
+                    n_done += 1
+                    yield futures[fut], _unwrap(result)
             finished = True
         finally:
             if not finished:  # error, interrupt or abandoned iterator: stop everything now
@@ -194,6 +405,7 @@ class ProcessExecutor(Executor):
     def _terminate(self) -> None:
         """Cancel queued tasks, kill the worker processes and forget the pool."""
         pool, self._pool = self._pool, None
+        self._pool_size = 0
         if pool is None:
             return
         procs = list(getattr(pool, "_processes", {}).values())  # no public API before 3.14
@@ -209,6 +421,7 @@ class ProcessExecutor(Executor):
 
     def close(self) -> None:
         pool, self._pool = self._pool, None
+        self._pool_size = 0
         if pool is not None:
             try:
                 pool.shutdown(wait=True, cancel_futures=True)
