@@ -152,7 +152,7 @@ def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
     from .outdir import open_output
     from .results import now_iso, write_flight
     from .scenario import apply_overrides
-    from .simulate import check_flight_memory, simulate
+    from .simulate import build_params, check_flight_memory, simulate
 
     sc = _load(args.scenario, parse_sets(args.set))
     flights = [(None, sc)]
@@ -170,7 +170,8 @@ def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
     elif args.variant:
         raise ConfigError("--variant", args.variant[0], f"{sc.name} has no variants")
     out = _out_dir(args, Path("adaptquad-out") / sc.name)
-    for _, fsc in flights:  # every flight's memory, before the folder is touched
+    for _, fsc in flights:  # every flight's inputs and memory, before the folder is touched
+        build_params(fsc)
         check_flight_memory(fsc)
     command = [PROG, *argv]
     with open_output(out, "simulate", force=args.force) as claim:
@@ -180,10 +181,25 @@ def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
             result = simulate(fsc)
             write_flight(result, folder, command=command, force=args.force, started=started,
                          warn=con.warn)
+            _warn_fallback_cost(result, con)
             con.out(_flight_line(sc.name if name is None else f"{sc.name}/{name}", result,
                                  folder))
         claim.complete()
     return 0
+
+
+def _warn_fallback_cost(result, con: _Console) -> None:
+    """Say so when the kernel replaced a non-finite J of a completed flight by its fallback
+    (3 x the penalty); for a diverged flight the status says it."""
+    import math
+
+    from .kernels import layout as K
+
+    S = result.summary.raw[0]
+    terms = float(S[K.S_SIVCL]) + float(S[K.S_SST]) + float(S[K.S_SLRS])
+    if result.status_code == K.ST_OK and not math.isfinite(terms):
+        con.warn(f"a term of J overflowed in this flight; J is reported as 3 x "
+                 f"tuning.divergence_penalty = {result.cost:.6g}")
 
 
 _TUNING_FLAGS = ("subregions", "particles", "iterations", "seed")
@@ -357,6 +373,28 @@ def _signals_as_interrupts():
             signal.signal(sig, handler)
 
 
+@contextlib.contextmanager
+def _quiet_numerics(con: _Console):
+    """Numpy floating-point warnings and third-party warnings never reach the terminal (the
+    numeric parts report overflows as statuses or validation errors); adaptquad's own warnings
+    are one line each."""
+    import warnings
+
+    import numpy as np
+
+    from .errors import AdaptquadWarning
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
+        con.warn(_one_line(message) if isinstance(message, BaseException) else
+                 " ".join(str(message).split()))
+
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        warnings.simplefilter("always", AdaptquadWarning)
+        warnings.showwarning = show
+        yield
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI on ``argv`` (default ``sys.argv[1:]``); return the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -375,7 +413,7 @@ def main(argv: list[str] | None = None) -> int:
                 "reproduce": lambda: _cmd_reproduce(args, con, argv),
                 "bench": lambda: _cmd_bench(args, con, argv)}
     try:
-        with _signals_as_interrupts():
+        with _signals_as_interrupts(), _quiet_numerics(con):
             return commands[args.command]()
     except WorkerStartError as exc:  # not bad input: a worker died or could not start
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)

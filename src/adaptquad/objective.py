@@ -65,6 +65,7 @@ class ScenarioObjective:
 
         return Summary(S, self.scenario.simulation.duration_s)
 
+    @np.errstate(all="ignore")
     def __call__(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:
         return self.evaluate(X, pbest).cost.copy()
 

@@ -104,6 +104,7 @@ def _sample_period(result) -> float:
 # ------------------------------------------------------------------------------------------------
 # Index from a recorded flight
 # ------------------------------------------------------------------------------------------------
+@np.errstate(all="ignore")  # non-finite terms are reported as such (None in JSON)
 def index_terms(result) -> dict:
     """The performance index recomputed from a recorded flight.
 
@@ -158,6 +159,7 @@ def _rms(x) -> float:
     return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
 
 
+@np.errstate(all="ignore")  # non-finite values are written as null
 def flight_metrics(result, windows: dict[str, tuple[float, float]] | None = None) -> dict:
     """JSON-serialisable metrics of one recorded flight (angles in rad, SI units).
 

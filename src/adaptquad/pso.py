@@ -206,6 +206,7 @@ class ParticleSwarm:
             self._pending = True
         return self.positions.copy()
 
+    @np.errstate(all="ignore")  # extreme settings: non-finite positions are clipped to the box
     def _move(self) -> None:
         n, dim = self.n_particles, self.dim
         self.inertia = self.alpha * self.inertia  # Step 3
@@ -220,7 +221,7 @@ class ParticleSwarm:
         )  # eq. 38
         x = v + x_prev  # eq. 39
         # Bound handling: clip to the box and stop the velocity component at a wall.
-        x = np.clip(x, self.lower, self.upper)
+        x = np.clip(np.nan_to_num(x, nan=np.inf), self.lower, self.upper)
         v[(x <= self.lower) | (x >= self.upper)] = 0.0
         self.positions = x
         self.velocities = v

@@ -215,7 +215,19 @@ def _write_npz(path: Path, result) -> None:
 
 
 def _write_figures(result, out_dir: Path) -> tuple[list[str], str | None]:
-    """Figures as PNG; returns (file names, warning or None)."""
+    """Figures as PNG; returns (file names, warning or None).
+
+    Numpy and matplotlib warnings (e.g. a diverged flight's huge values) are not shown: the
+    flight's status says what happened.
+    """
+    import warnings
+
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return _write_figures_quiet(result, out_dir)
+
+
+def _write_figures_quiet(result, out_dir: Path) -> tuple[list[str], str | None]:
     try:
         make = importlib.import_module(f"{__package__}.plots").standard_figures
     except (ImportError, AttributeError):

@@ -22,8 +22,11 @@ MAX_RECORD_BYTES = 4e9
 GAIN_OFFSETS = {"lambda": K.P_LAMBDA, "gamma1": K.P_GAMMA1, "k_d": K.P_KD, "gamma2": K.P_GAMMA2}
 
 
+@np.errstate(all="ignore")  # overflows are checked below or become the kernel's statuses
 def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     """The kernel parameter row for a scenario (integration step ``dt``; default: the scenario)."""
+    from .errors import ConfigError
+
     dt = sc.simulation.dt_s if dt is None else dt
     P = np.zeros(K.N_P)
     v = sc.vehicle
@@ -65,6 +68,10 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_CHI0:K.P_CHI0 + 8] = dist.chi0
     phi = expm(A * dt)
     phih = expm(A * (0.5 * dt))
+    if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(phih))):
+        raise ConfigError("disturbance.A", "(matrix)",
+                          f"exp(A dt) is not finite at dt = {dt} s; the exosystem's entries are "
+                          "too large for the integration step")
     P[K.P_PHI:K.P_PHI + 64] = phi.ravel()
     P[K.P_C:K.P_C + 32] = C.ravel()
     P[K.P_CPHIH:K.P_CPHIH + 32] = (C @ phih).ravel()
@@ -79,6 +86,9 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_NOMINAL_INV:K.P_NOMINAL_INV + 4] = 1.0 / ahat0
     if obs.enabled:
         Lv = obs.gain_matrix(A, C)
+        if not np.all(np.isfinite(Lv)):
+            raise ConfigError("observer.poles", list(obs.poles),
+                              "the observer gains they give overflow; choose poles closer to 0")
     else:
         Lv = np.zeros((8, 4))
     P[K.P_LV:K.P_LV + 32] = Lv.ravel()
@@ -278,9 +288,10 @@ def simulate(sc: Scenario, gains: dict | None = None) -> SimResult:
                           f"the record would take {n_rec * K.N_R * 8 / 1e9:.1f} GB; raise "
                           f"record_every so that it stays below {MAX_RECORD_BYTES / 1e9:.0f} GB")
     check_flight_memory(sc, writing=False)
-    P = build_params(sc)
-    if gains:
-        set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float))
+    with np.errstate(all="ignore"):
+        P = build_params(sc)
+        if gains:
+            set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float))
     S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every)
     r = R[0]
     n = int(np.sum(np.isfinite(r[:, K.R_T])))

@@ -360,6 +360,7 @@ def _combine(spec: TuningSpec, subs: list[SubregionResult]) -> TuningResult:
 
 
 # --------------------------------------------------------------------------- the task
+@np.errstate(all="ignore")  # costs that overflow are non-finite, which the swarm treats as inf
 def run_chunk(task: tuple[TuningSpec, Objective, list[int]]) -> list[SubregionResult]:
     """Search the subregions ``indices`` of ``spec`` in lockstep (one task of the executor).
 
