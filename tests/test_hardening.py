@@ -509,15 +509,18 @@ def test_kill_9_of_the_parent_leaves_no_process(tmp_path):
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
-def test_sigterm_of_the_parent_cleans_up(tmp_path):
+@pytest.mark.parametrize(("sig", "group"), [("SIGTERM", False), ("SIGHUP", True),
+                                            ("SIGQUIT", False), ("SIGINT", True)])
+def test_signals_to_the_parent_clean_up(sig, group, tmp_path):
+    """SIGTERM, SIGQUIT to the parent; a terminal's hang-up or Ctrl-C to the process group."""
     from adaptquad.tuning import TuningSpec, _check_subregion
 
     p = _start_with_workers(tmp_path)
     try:
-        os.kill(p.pid, signal.SIGTERM)
+        (os.killpg if group else os.kill)(p.pid, getattr(signal, sig))
         out, err = p.communicate(timeout=20)
         assert p.returncode == 130
-        assert len(_lines(err)) == 1 and "interrupted (SIGTERM)" in err, err
+        assert len(_lines(err)) == 1 and "interrupted" in err, err
         assert _wait_gone(p.pid, 10) == []
     finally:
         for pid in _group(p.pid):

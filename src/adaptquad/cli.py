@@ -1,8 +1,8 @@
 """Command-line interface: ``adaptquad scenarios | simulate | tune | reproduce | bench``.
 
 The exit status of :func:`main`: 0 success, 2 bad input, an output folder that holds other results
-or is in use, 1 other errors, 130 interrupted (Ctrl-C, SIGTERM, SIGHUP); it never raises and
-never prints a traceback.
+or is in use, 1 other errors, 130 interrupted (Ctrl-C, SIGTERM, SIGHUP, SIGQUIT); it never
+raises and never prints a traceback.
 Errors are one line on stderr, ``adaptquad: error: <message>``. A diverging flight is a result
 (printed with its status), not an error. ``--quiet`` silences stdout and the progress bars;
 bars are also off when stderr is not a terminal.
@@ -346,8 +346,8 @@ def _one_line(exc: BaseException) -> str:
 
 
 class _Terminated(KeyboardInterrupt):
-    """SIGTERM or SIGHUP, raised in the main thread so that the run stops as on Ctrl-C (workers
-    terminated, folders left resumable)."""
+    """SIGTERM, SIGHUP or SIGQUIT, raised in the main thread so that the run stops as on Ctrl-C
+    (workers terminated, folders left resumable)."""
 
 
 def _raise_terminated(signum, frame):  # noqa: ARG001 - signal handler signature
@@ -357,9 +357,10 @@ def _raise_terminated(signum, frame):  # noqa: ARG001 - signal handler signature
 
 @contextlib.contextmanager
 def _signals_as_interrupts():
-    """SIGTERM and SIGHUP raise _Terminated while the command runs (main thread only)."""
+    """SIGTERM, SIGHUP and SIGQUIT raise _Terminated while the command runs (main thread
+    only)."""
     saved = {}
-    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None), getattr(signal, "SIGQUIT", None)):
         if sig is None:
             continue
         try:

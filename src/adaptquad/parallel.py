@@ -292,11 +292,13 @@ def _without_main(enabled: bool) -> Iterator[None]:
 
 
 def _start_resource_tracker_quietly() -> None:
-    """Start multiprocessing's resource tracker with /dev/null as its stderr.
+    """Start multiprocessing's resource tracker with /dev/null as its stderr and SIGHUP blocked.
 
     If this process is killed (SIGKILL) the tracker cleans up the pool's semaphores, and would
-    print "leaked semaphore" warnings on the terminal after the shell prompt. Only the fork of
-    the tracker sees the redirection (a few milliseconds); nothing else changes.
+    print "leaked semaphore" warnings on the terminal after the shell prompt; a hang-up of the
+    terminal's process group would kill it (it ignores only SIGINT and SIGTERM), and the
+    tracker relaunched by the cleanup would print tracebacks about semaphores it never saw.
+    Only the start of the tracker sees the redirection and the mask (a few milliseconds).
     """
     from multiprocessing import resource_tracker
 
@@ -307,7 +309,11 @@ def _start_resource_tracker_quietly() -> None:
         saved = os.dup(2)
     except OSError:  # pragma: no cover - the pool starts the tracker itself then
         return
+    hup = getattr(signal, "SIGHUP", None)
+    mask = None
     try:
+        if hup is not None and hasattr(signal, "pthread_sigmask"):
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, {hup})  # inherited across exec
         sys.stderr.flush()
         os.dup2(devnull, 2)
         resource_tracker.ensure_running()
@@ -317,6 +323,8 @@ def _start_resource_tracker_quietly() -> None:
         os.dup2(saved, 2)
         os.close(saved)
         os.close(devnull)
+        if mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 _START_HINT = ("the worker processes could not start: run a script that uses workers under "
