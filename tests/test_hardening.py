@@ -145,6 +145,10 @@ BAD = [  # (command and flags, field in the message)
     (["tune", "sim3", *D, "--particles", "1000000000"], "tuning.particles"),
     (["tune", "sim3", *D, "--particles", "1" + "0" * 400], "tuning.particles"),
     (["bench", "--flights", "1000000000"], "--flights"),
+    (["simulate", "hover", *D, "--set", "simulation.record_every=" + "9" * 30],
+     "simulation.record_every"),
+    (["tune", "sim3", *D, "--subregions", "3", "--particles", "2", "--iterations", "1",
+      "--set", "tuning.upper=[5e-324, 5e-324, 5e-324]"], "tuning.upper"),
 ]
 
 
@@ -253,6 +257,28 @@ def test_failure_while_writing_leaves_an_incomplete_folder(tmp_path, capsys, mon
     monkeypatch.undo()
     assert main(["simulate", "hover", *D, "--out", str(out)]) == 0
     assert (out / "trajectory.csv").is_file() and _manifest(out)["state"] == "complete"
+
+
+def test_unreadable_manifest_is_judged_by_the_files(tmp_path, capsys):
+    out = tmp_path / "t"
+    assert main(["tune", "sim3", *D, *TINY, "--out", str(out)]) == 0
+    before = (out / "result.json").read_text()
+    for text in ("[]", '{"command": "fly", "state": "complete"}', "{", ""):
+        (out / "manifest.json").write_text(text)
+        assert main(["tune", "sim3", *D, *TINY, "--out", str(out)]) == 0  # resumed
+        assert _manifest(out)["state"] == "complete"
+        assert (out / "result.json").read_text() == before
+
+
+def test_lock_file_symlink_is_not_followed(tmp_path, capsys):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep")
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / ".adaptquad.lock").symlink_to(victim)
+    assert main(["simulate", "hover", *D, "--out", str(out)]) == 2
+    _one_error(capsys, "output folder")
+    assert victim.read_text() == "keep"
 
 
 def test_lock_refuses_a_second_writer(tmp_path, capsys):
@@ -594,6 +620,15 @@ def test_workers_that_cannot_start_say_what_to_do(tmp_path):
     last = _lines(r.stderr)[-1]
     assert last.startswith("adaptquad.errors.WorkerStartError:") and "__main__" in last
     assert "BrokenProcessPool" not in r.stderr
+
+
+def test_figures_that_cannot_be_drawn_are_skipped_with_a_warning(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["simulate", "hover", *D, "--set", "vehicle.m=1e308", "--set",
+                 "rotors.limits=false", "--out", str(out)]) == 0
+    err = _lines(capsys.readouterr().err)
+    assert len(err) == 1 and err[0].startswith("adaptquad: warning: figures skipped"), err
+    assert (out / "trajectory.csv").is_file() and _manifest(out)["state"] == "complete"
 
 
 # ------------------------------------------------------------------------- numpy warnings

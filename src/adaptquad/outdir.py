@@ -14,9 +14,9 @@ and ``"complete"`` is written as the command's very last write. A folder whose m
 * ``--force`` deletes everything in the folder first: results are never merged with leftovers;
 * a folder holding files that adaptquad did not write is refused, even with ``--force``.
 
-Folders written before the manifest existed are recognised by their files (``spec.json``:
-tune, ``REPORT.md``: reproduce, ``metrics.json``...: simulate) and treated as complete (a tune
-folder resumes).
+Folders written before the manifest existed, or whose manifest cannot be read, are judged by
+their files (``spec.json``: tune, resumed; ``REPORT.md``: a complete reproduction, ``figures``
+or ``table2`` without it: one to resume; ``metrics.json``...: simulate, treated as complete).
 
 While a command writes, it holds an advisory lock (``fcntl.flock`` on ``.adaptquad.lock`` in the
 folder): a second run on the same folder gets :class:`~adaptquad.errors.FolderInUseError` at once
@@ -163,10 +163,8 @@ def folder_state(path: str | os.PathLike[str]) -> tuple[str, str | None, bool]:
     if m is not None:
         return "adaptquad", m["command"], m["state"] == "complete"
     names = {e.name for e in entries}
-    if MANIFEST in names or _ours(p):  # an unreadable manifest, or a folder from before it
-        if MANIFEST in names:
-            return "adaptquad", None, True
-        if "spec.json" in names:
+    if MANIFEST in names or _ours(p):  # an unreadable manifest, or a folder from before it:
+        if "spec.json" in names:  # judged by the files (tuning checkpoints verify themselves)
             return "adaptquad", "tune", "result.json" in names
         if "REPORT.md" in names or "table2" in names or "figures" in names:
             return "adaptquad", "reproduce", "REPORT.md" in names
@@ -195,7 +193,8 @@ def _lock(path: Path, command: str) -> int | None:
         return None
     lock = path / LOCK_NAME
     try:
-        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | getattr(os, "O_NOFOLLOW", 0),
+                     0o666)
     except OSError as exc:
         raise ConfigError("output folder", str(path),
                           f"cannot be written ({exc.strerror or exc})") from None

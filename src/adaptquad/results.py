@@ -232,14 +232,26 @@ def _write_figures_quiet(result, out_dir: Path) -> tuple[list[str], str | None]:
         make = importlib.import_module(f"{__package__}.plots").standard_figures
     except (ImportError, AttributeError):
         return [], "adaptquad.plots.standard_figures is not available: figures skipped"
-    names = []
-    for name, fig in make(result).items():
+    # Figures are a view of the result, not the result: values matplotlib cannot draw (a
+    # diverged flight's 1e300) skip the figure with a warning instead of failing the folder.
+    try:
+        figs = make(result)
+    except (ValueError, OverflowError, ArithmeticError, RuntimeError) as exc:
+        return [], f"figures skipped: the values cannot be drawn ({type(exc).__name__})"
+    names, failed = [], []
+    for name, fig in figs.items():
         fname = f"{name}.png"
-        write_atomic(out_dir / fname, lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=120),
-                mode="wb")
-        if "matplotlib.pyplot" in sys.modules:  # free figures made with pyplot
-            sys.modules["matplotlib.pyplot"].close(fig)
-        names.append(fname)
+        try:
+            write_atomic(out_dir / fname,
+                         lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=120), mode="wb")
+            names.append(fname)
+        except (ValueError, OverflowError, ArithmeticError, RuntimeError):
+            failed.append(fname)
+        finally:
+            if "matplotlib.pyplot" in sys.modules:  # free figures made with pyplot
+                sys.modules["matplotlib.pyplot"].close(fig)
+    if failed:
+        return names, f"figures skipped, their values cannot be drawn: {', '.join(failed)}"
     return names, None
 
 

@@ -165,6 +165,11 @@ class Simulation:
                 or self.record_every < 1:
             raise ConfigError("simulation.record_every", self.record_every,
                               "must be an integer >= 1")
+        n_ctrl = -(-int(round(steps)) // int(round(ratio)))
+        if self.record_every > n_ctrl:
+            raise ConfigError("simulation.record_every", self.record_every,
+                              f"must be <= the number of control samples, duration_s / "
+                              f"control_period_s = {n_ctrl}")
 
     @property
     def ratio(self) -> int:
@@ -572,6 +577,15 @@ class Tuning:
         if self.subregions ** len(self.parameters) > MAX_SUBREGIONS:
             raise ConfigError("tuning.subregions", self.subregions,
                               f"subregions^{len(self.parameters)} must be <= {MAX_SUBREGIONS}")
+        # every subregion must have a width (edges as in tuning.split_box)
+        lo, hi = np.array(self.lower), np.array(self.upper)
+        edges = lo[None, :] + (hi - lo)[None, :] * (np.arange(self.subregions + 1)
+                                                    / self.subregions)[:, None]
+        edges[0], edges[-1] = lo, hi
+        if not np.all(np.diff(edges, axis=0) > 0):
+            raise ConfigError("tuning.upper", list(self.upper),
+                              f"the search box is too narrow to split into tuning.subregions = "
+                              f"{self.subregions} parts per axis")
         for n in ("w0", "xi1", "xi2"):
             v = check_finite(f"tuning.{n}", getattr(self, n))
             if not 0.0 <= v <= MAX_PSO_COEFF:
