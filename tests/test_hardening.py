@@ -382,13 +382,20 @@ def _corrupt(sub: Path, how: str) -> None:
     elif how == "no-spec-identity":
         del d["spec_sha256"]
         j.write_text(json.dumps(d))
+    elif how == "json-is-a-folder":
+        j.unlink()
+        j.mkdir()
+    elif how == "npz-is-a-folder":
+        n.unlink()
+        n.mkdir()
     else:  # pragma: no cover
         raise AssertionError(how)
 
 
 CORRUPTIONS = ["truncated-npz", "empty-npz", "json-list", "json-null", "json-truncated",
                "lacks-key", "wrong-type", "short-best-position", "best-cost-not-its-own",
-               "history-not-its-own", "other-spec", "npz-of-other-spec", "no-spec-identity"]
+               "history-not-its-own", "other-spec", "npz-of-other-spec", "no-spec-identity",
+               "json-is-a-folder", "npz-is-a-folder"]
 
 
 @pytest.mark.parametrize("how", CORRUPTIONS)
@@ -421,6 +428,25 @@ def test_corrupt_spec_json_is_rewritten(tmp_path):
         again = run_tuning(spec, _Sphere(), out_dir=tmp_path, warn=lines.append)
         assert len(lines) == 1 and "spec.json" in lines[0]
         assert json.dumps(again.to_json_dict()) == json.dumps(ref.to_json_dict())
+
+
+@pytest.mark.parametrize("damage", ["subregions-is-a-file", "spec-is-a-folder",
+                                    "result-is-a-folder", "manifest-is-a-folder"])
+def test_damaged_tuning_folder_is_repaired(damage, tmp_path):
+    import shutil
+
+    from adaptquad.tuning import run_tuning
+
+    spec = _sphere_spec()
+    ref = run_tuning(spec, _Sphere(), out_dir=tmp_path)
+    name, kind = damage.split("-is-a-")
+    target = tmp_path / {"spec": "spec.json", "result": "result.json",
+                         "manifest": "manifest.json", "subregions": "subregions"}[name]
+    shutil.rmtree(target) if target.is_dir() else target.unlink()
+    target.write_text("x") if kind == "file" else target.mkdir()
+    again = run_tuning(spec, _Sphere(), out_dir=tmp_path, warn=lambda line: None)
+    assert json.dumps(again.to_json_dict()) == json.dumps(ref.to_json_dict())
+    assert json.loads((tmp_path / "manifest.json").read_text())["state"] == "complete"
 
 
 def test_cli_corrupt_checkpoint_is_one_warning_line(tmp_path, capsys):

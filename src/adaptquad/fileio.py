@@ -30,6 +30,10 @@ def write_atomic(path: Path, write: Callable[[Any], None], mode: str = "w") -> N
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
+        if path.is_dir() and not path.is_symlink():  # a damaged folder: a file's place is taken
+            import shutil
+
+            shutil.rmtree(path)
         os.replace(tmp, path)
     except BaseException:
         try:

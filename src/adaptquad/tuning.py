@@ -528,6 +528,10 @@ def _prepare_dir(out_dir: Path, spec: TuningSpec, force: bool,
 
     spec_path = out_dir / "spec.json"
     ours = [spec_path, out_dir / "result.json", out_dir / "subregions"]
+    sub = out_dir / "subregions"
+    if (sub.exists() or sub.is_symlink()) and not (sub.is_dir() and not sub.is_symlink()):
+        _warn(warn, f"{sub} is not a folder; it is replaced")
+        sub.unlink()
     if spec_path.exists():
         try:
             old = TuningSpec.from_json_dict(read_json(spec_path, "spec.json")).identity()
