@@ -263,7 +263,7 @@ def test_unreadable_manifest_is_judged_by_the_files(tmp_path, capsys):
     out = tmp_path / "t"
     assert main(["tune", "sim3", *D, *TINY, "--out", str(out)]) == 0
     before = (out / "result.json").read_text()
-    for text in ("[]", '{"command": "fly", "state": "complete"}', "{", ""):
+    for text in ("[]", '{"command": 5, "state": "complete"}', '{"command": "tune"}', "{", ""):
         (out / "manifest.json").write_text(text)
         assert main(["tune", "sim3", *D, *TINY, "--out", str(out)]) == 0  # resumed
         assert _manifest(out)["state"] == "complete"

@@ -49,7 +49,8 @@ __all__ = ["MANIFEST", "LOCK_NAME", "OutputFolder", "open_output", "read_manifes
 
 MANIFEST = "manifest.json"
 LOCK_NAME = ".adaptquad.lock"
-COMMANDS = ("simulate", "tune", "reproduce")
+COMMANDS = ("simulate", "tune", "reproduce")  # the ones today; any lower-case name is accepted
+_COMMAND = re.compile(r"[a-z][a-z0-9-]*")
 
 # names adaptquad writes (used to recognise folders from before the manifest)
 _FILES = {"scenario.toml", "metrics.json", "trajectory.csv", "trajectory.npz", "provenance.json",
@@ -116,7 +117,8 @@ def read_manifest(path: str | os.PathLike[str]) -> dict | None:
         data = read_json(p, "manifest", limit=1 << 20)
     except ConfigError:
         return None
-    if not (isinstance(data, dict) and data.get("command") in COMMANDS
+    command = data.get("command") if isinstance(data, dict) else None
+    if not (isinstance(command, str) and _COMMAND.fullmatch(command)
             and data.get("state") in ("incomplete", "complete")):
         return None
     return data
@@ -239,8 +241,8 @@ def open_output(path: str | os.PathLike[str], command: str, *, force: bool = Fal
     adaptquad's), :class:`FolderInUseError` (another run holds it) or :class:`ConfigError`
     (the path cannot be used).
     """
-    if command not in COMMANDS:
-        raise ValueError(f"unknown command {command!r}")
+    if not isinstance(command, str) or not _COMMAND.fullmatch(command):
+        raise ValueError(f"not a command name: {command!r}")
     if not str(path).strip():
         raise ConfigError("output folder", str(path), "must be a folder path")
     p = Path(path)
