@@ -49,7 +49,7 @@ def test_tracking_terms_and_divergence_penalty():
     assert np.isfinite(tb["j"][0]) and tb["j"][0] > 5 * t["j"][0]
     assert tb["raw"][0] > 1e3 * t["raw"][0]
     # a diverged flight costs at least the penalty, more than any completed flight
-    div = simulate(sc.replace(**{"limits.max_angle_deg": 5.0}))
+    div = simulate(sc.replace(**{"limits.max_rate_rad_s": 0.05}))
     td = tracking_index(div.summary.raw, sc)
     assert div.status == "diverged" and td["j"][0] > sc.cost.penalty >= tb["j"][0]
 
@@ -87,7 +87,7 @@ def test_validation_samples_disjoint_from_training():
 
 def test_tune_resume_and_workers_identical(tmp_path):
     # two starts of 26 candidates each (popsize 10: two full generations and a truncated one)
-    sc = _tiny(**{"tuning.starts": 2, "tuning.budget": 240})
+    sc = _tiny(**{"tuning.starts": 2, "tuning.budget": 240, "tuning.method": "cmaes"})
     full = tune_robust(sc, tmp_path / "a")
     two = tune_robust(sc, tmp_path / "b", workers=2)
     assert json.dumps(full, sort_keys=True) == json.dumps(two, sort_keys=True)

@@ -1,8 +1,9 @@
 """Command-line interface: ``adaptquad scenarios | simulate | montecarlo | tune | reproduce |
 bench``.
 
-:func:`main` takes the argument list and returns the exit status (0 success, 2 bad input or an
-existing result folder, 1 other errors, 130 interrupted); it never raises for user errors.
+The exit status of :func:`main`: 0 success, 2 bad input, an output folder that holds other results
+or is in use, 1 other errors, 130 interrupted (Ctrl-C, SIGTERM, SIGHUP, SIGQUIT); it never
+raises and never prints a traceback.
 Errors are one line on stderr, ``adaptquad: error: <message>``. A diverging flight is a result
 (printed with its status), not an error. ``--quiet`` silences stdout and the progress bars;
 bars are also off when stderr is not a terminal.
@@ -11,15 +12,17 @@ bars are also off when stderr is not a terminal.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from . import __version__
-from .errors import AdaptquadError, ConfigError
+from .errors import AdaptquadError, ConfigError, WorkerStartError
 
 PROG = "adaptquad"
 
@@ -68,8 +71,17 @@ def parse_sets(items: list[str] | None) -> dict[str, Any]:
         key = key.strip()
         if not sep or not key:
             raise ConfigError("--set", item, "must be KEY=VALUE, e.g. --set gains.lambda=0.8")
-        out[key] = parse_value(text.strip())
+        out[key] = parse_value(text.strip(), field=key)
     return out
+
+
+def _out_dir(args, default: Path) -> Path:
+    """``--out`` (not empty), else the default folder."""
+    if args.out is None:
+        return default
+    if not args.out.strip():
+        raise ConfigError("--out", args.out, "must be a folder path")
+    return Path(args.out)
 
 
 def _load(source: str, sets: dict[str, Any]):
@@ -138,9 +150,10 @@ def _cmd_scenarios(args, con: _Console) -> int:
 
 
 def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
-    from .results import check_out_dir, now_iso, write_flight
+    from .outdir import open_output
+    from .results import now_iso, write_flight
     from .scenario import apply_overrides
-    from .simulate import simulate
+    from .simulate import build_params, check_flight_memory, simulate
 
     sc = _load(args.scenario, parse_sets(args.set))
     flights = [(None, sc)]
@@ -171,22 +184,43 @@ def _cmd_simulate(args, con: _Console, argv: list[str]) -> int:
             raise ConfigError("--sample", args.sample,
                               f"{sc.name} has no [uncertainty] section to draw samples from")
     default = sc.name if args.sample is None else f"{sc.name}-sample{args.sample}"
-    out = Path(args.out) if args.out else Path("adaptquad-out") / default
-    check_out_dir(out, args.force)
+    out = _out_dir(args, Path("adaptquad-out") / default)
+    for _, fsc in flights:  # every flight's inputs and memory, before the folder is touched
+        build_params(fsc)
+        check_flight_memory(fsc)
     command = [PROG, *argv]
-    for name, fsc in flights:
-        folder = out if name is None else out / name
-        started = now_iso()
-        result = simulate(fsc, sample=args.sample, seed=args.seed)
-        write_flight(result, folder, command=command, force=args.force, started=started,
-                     warn=con.warn)
-        con.out(_flight_line(sc.name if name is None else f"{sc.name}/{name}", result, folder))
+    with open_output(out, "simulate", force=args.force) as claim:
+        for name, fsc in flights:
+            folder = out if name is None else out / name
+            started = now_iso()
+            result = simulate(fsc, sample=args.sample, seed=args.seed)
+            write_flight(result, folder, command=command, force=args.force, started=started,
+                         warn=con.warn)
+            _warn_fallback_cost(result, con)
+            con.out(_flight_line(sc.name if name is None else f"{sc.name}/{name}", result,
+                                 folder))
+        claim.complete()
     return 0
+
+
+def _warn_fallback_cost(result, con: _Console) -> None:
+    """Say so when the kernel replaced a non-finite J of a completed flight by its fallback
+    (3 x the penalty); for a diverged flight the status says it."""
+    import math
+
+    from .kernels import layout as K
+
+    S = result.summary.raw[0]
+    terms = float(S[K.S_SIVCL]) + float(S[K.S_SST]) + float(S[K.S_SLRS])
+    if result.status_code == K.ST_OK and not math.isfinite(terms):
+        con.warn(f"a term of J overflowed in this flight; J is reported as 3 x "
+                 f"tuning.divergence_penalty = {result.cost:.6g}")
 
 
 def _cmd_montecarlo(args, con: _Console, argv: list[str]) -> int:
     from .montecarlo import check_study_args, load_gain_set, run_study, write_study
-    from .results import check_out_dir, now_iso
+    from .outdir import open_output
+    from .results import now_iso
 
     sc = _load(args.scenario, parse_sets(args.set))
     seed = sc.uncertainty.seed if args.seed is None else args.seed
@@ -198,18 +232,19 @@ def _cmd_montecarlo(args, con: _Console, argv: list[str]) -> int:
     sets = [load_gain_set(p) for p in args.gains or []]
     if not sc.uncertainty.active:
         con.warn(f"{sc.name} has no [uncertainty] section: every sample is the same flight")
-    out = Path(args.out) if args.out else Path("adaptquad-out") / f"{sc.name}-montecarlo"
-    check_out_dir(out, args.force)
+    out = _out_dir(args, Path("adaptquad-out") / f"{sc.name}-montecarlo")
     started = now_iso()
     n_sets = 1 + len(sets)
-    bar, close = _progress_bar(con, f"montecarlo {sc.name}", None, unit="chunk")
-    try:
-        study = run_study(sc, args.samples, seed=seed, gain_sets=sets, record=args.record,
-                          workers=args.workers, dask=args.dask, out_dir=out, progress=bar,
-                          force=args.force)
-    finally:
-        close()
-    summary = write_study(study, out, command=[PROG, *argv], started=started)
+    with open_output(out, "montecarlo", force=args.force, resume=True) as claim:
+        bar, close = _progress_bar(con, f"montecarlo {sc.name}", None, unit="chunk")
+        try:
+            study = run_study(sc, args.samples, seed=seed, gain_sets=sets, record=args.record,
+                              workers=args.workers, dask=args.dask, out_dir=out, progress=bar,
+                              force=args.force)
+        finally:
+            close()
+        summary = write_study(study, out, command=[PROG, *argv], started=started)
+        claim.complete()
     con.out(f"{sc.name}: {args.samples} samples x {n_sets} gain set(s), seed {seed} -> {out}")
     for label, e in summary["gain_sets"].items():
         lo, hi = e["success_interval95"]
@@ -244,20 +279,24 @@ def _gains_text(g: dict) -> str:
 
 
 def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
+    from .outdir import open_output
     from .results import now_iso, provenance, write_json
     from .robust import tune_robust
 
     started = now_iso()
-    bar, close = _progress_bar(con, f"tune {sc.name} ({sc.tuning.method})", None,
-                               unit="flight")
-    try:
-        res = tune_robust(sc, out, workers=args.workers, dask=args.dask, progress=bar,
-                          force=args.force)
-    finally:
-        close()
-    write_json(out / "provenance.json",
-               provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
-                          started=started))
+    with open_output(out, "tune", force=args.force, resume=True, rerun_complete=True) as claim:
+        bar, close = _progress_bar(con, f"tune {sc.name} ({sc.tuning.method})", None,
+                                   unit="flight")
+        try:
+            res = tune_robust(sc, out, workers=args.workers, dask=args.dask, progress=bar,
+                              force=args.force)
+        finally:
+            close()
+        claim.begin()
+        write_json(out / "provenance.json",
+                   provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
+                              started=started))
+        claim.complete()
     con.out(f"{sc.name}: {sc.tuning.method}, {res['flights_used']} flights "
             f"({res['candidates_evaluated']} candidates x {res['samples_per_candidate']} "
             f"samples), best training {res['aggregate']} J = {res['best_cost']:.6g}")
@@ -276,6 +315,7 @@ def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
 
 
 def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
+    from .outdir import open_output
     from .results import now_iso, provenance, write_json
 
     sets = parse_sets(args.set)
@@ -286,24 +326,28 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
     sc = _load(args.scenario, sets)
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", args.workers, "must be an integer >= 1")
-    out = Path(args.out) if args.out else Path("adaptquad-out") / f"{sc.name}-tune"
+    out = _out_dir(args, Path("adaptquad-out") / f"{sc.name}-tune")
     if sc.tuning.robust:
         return _tune_robust(args, con, argv, sc, out)
-    from .objective import tune_scenario
+    from .objective import check_tuning_memory, tune_scenario
 
+    check_tuning_memory(sc, args.workers, "--workers")
     started = now_iso()
     n_sub = sc.tuning.subregions ** len(sc.tuning.parameters)
-    progress, close = _progress_bar(con, f"tune {sc.name}", n_sub)
-    try:
-        result = tune_scenario(sc, out, workers=args.workers, dask=args.dask,
-                               progress=progress, force=args.force)
-    finally:
-        close()
-    data = result.to_json_dict()
-    write_json(out / "result.json", data)
-    write_json(out / "provenance.json",
-               provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
-                          started=started))
+    with open_output(out, "tune", force=args.force, resume=True, rerun_complete=True) as claim:
+        progress, close = _progress_bar(con, f"tune {sc.name}", n_sub)
+        try:
+            result = tune_scenario(sc, out, workers=args.workers, dask=args.dask,
+                                   progress=progress, force=args.force)
+        finally:
+            close()
+        claim.begin()
+        data = result.to_json_dict()
+        write_json(out / "result.json", data)
+        write_json(out / "provenance.json",
+                   provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
+                              started=started))
+        claim.complete()
     gains = data.get("best_gains") if isinstance(data, dict) else None
     cost = data.get("best_cost") if isinstance(data, dict) else None
     gains_text = ", ".join(f"{k} = {v:.6g}" for k, v in gains.items()) if gains else "?"
@@ -313,7 +357,7 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
 
 
 def _cmd_reproduce(args, con: _Console, argv: list[str]) -> int:
-    out = Path(args.out) if args.out else Path("reproduction")
+    out = _out_dir(args, Path("reproduction"))
     from .report import reproduce
 
     path = reproduce(out, quick=args.quick, progress=con.bars, force=args.force)
@@ -326,6 +370,8 @@ def _cmd_bench(args, con: _Console, argv: list[str]) -> int:
         raise ConfigError("--flights", args.flights, "must be an integer >= 1")
     from . import bench
 
+    if args.flights is not None and hasattr(bench, "check_bench_memory"):
+        bench.check_bench_memory(args.flights, "--flights")
     kwargs: dict[str, Any] = {"as_json": args.json}
     if args.flights is not None:
         kwargs["n_flights"] = args.flights
@@ -366,7 +412,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "(value in TOML syntax; repeatable)")
         sp.add_argument("--out", metavar="DIR", help="output folder")
         sp.add_argument("--force", action="store_true",
-                        help="overwrite results already in the output folder")
+                        help="replace the content of the output folder (results of any earlier "
+                             "run; never merged with them)")
 
     def executor_args(sp):
         ex = sp.add_mutually_exclusive_group()
@@ -425,7 +472,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "tables and a report into one folder (default: reproduction).")
     sp.add_argument("--out", metavar="DIR", help="output folder")
     sp.add_argument("--quick", action="store_true", help="a reduced, fast run")
-    sp.add_argument("--force", action="store_true", help="overwrite an existing reproduction")
+    sp.add_argument("--force", action="store_true",
+                    help="replace an existing reproduction (its folder's content)")
 
     sp = sub.add_parser("bench", parents=[quiet], help="benchmark the batch kernel",
                         description="Time the compiled batch simulation.")
@@ -436,6 +484,57 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, SIGHUP or SIGQUIT, raised in the main thread so that the run stops as on Ctrl-C
+    (workers terminated, folders left resumable)."""
+
+
+def _raise_terminated(signum, frame):  # noqa: ARG001 - signal handler signature
+    signal.signal(signum, signal.SIG_DFL)  # a second one ends the process at once
+    raise _Terminated(signal.Signals(signum).name)
+
+
+@contextlib.contextmanager
+def _signals_as_interrupts():
+    """SIGTERM, SIGHUP and SIGQUIT raise _Terminated while the command runs (main thread
+    only)."""
+    saved = {}
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None), getattr(signal, "SIGQUIT", None)):
+        if sig is None:
+            continue
+        try:
+            saved[sig] = signal.signal(sig, _raise_terminated)
+        except ValueError:  # not the main thread
+            pass
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+@contextlib.contextmanager
+def _quiet_numerics(con: _Console):
+    """Numpy floating-point warnings and third-party warnings never reach the terminal (the
+    numeric parts report overflows as statuses or validation errors); adaptquad's own warnings
+    are one line each."""
+    import warnings
+
+    import numpy as np
+
+    from .errors import AdaptquadWarning
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
+        con.warn(_one_line(message) if isinstance(message, BaseException) else
+                 " ".join(str(message).split()))
+
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        warnings.simplefilter("always", AdaptquadWarning)
+        warnings.showwarning = show
+        yield
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -457,7 +556,11 @@ def main(argv: list[str] | None = None) -> int:
                 "reproduce": lambda: _cmd_reproduce(args, con, argv),
                 "bench": lambda: _cmd_bench(args, con, argv)}
     try:
-        return commands[args.command]()
+        with _signals_as_interrupts(), _quiet_numerics(con):
+            return commands[args.command]()
+    except WorkerStartError as exc:  # not bad input: a worker died or could not start
+        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
     except AdaptquadError as exc:  # ConfigError, ResultExistsError, ...
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -467,8 +570,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: error: the '{args.command}' command needs {exc.name}, which is not "
               "available in this installation", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; results written so far are kept", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        why = f" ({exc.args[0]})" if isinstance(exc, _Terminated) and exc.args else ""
+        print(f"{PROG}: interrupted{why}; results written so far are kept and a rerun resumes "
+              "or replaces them", file=sys.stderr)
         return 130
     except OSError as exc:
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
@@ -477,6 +582,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: error: the run is too large ({type(exc).__name__}: {_one_line(exc)}); "
               "reduce simulation.duration_s or raise simulation.dt_s / record_every",
               file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug: still one line, never a traceback on the terminal
+        print(f"{PROG}: error: internal error, please report it: {type(exc).__name__}: "
+              f"{_one_line(exc)}", file=sys.stderr)
         return 1
 
 

@@ -30,7 +30,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -101,28 +100,21 @@ def _gain_value(field_name: str, k: str, x: Any) -> float:
 def load_gain_set(path: str | Path, label: str | None = None) -> GainSet:
     """A gain set from a ``tune`` result.json (its chosen gains) or a TOML file of gains
     (``lambda = 0.8`` ... at the top level or under ``[gains]``)."""
+    from .fileio import read_json, read_toml
+
     p = Path(path)
     if not p.is_file():
         raise ConfigError("--gains", str(path), "no such file (a tune result.json or a TOML "
                           "file of gains)")
-    text = p.read_text(encoding="utf-8", errors="strict") if p.stat().st_size < 10e6 else None
-    if text is None:
-        raise ConfigError("--gains", str(path), "file too large (at most 10 MB)")
     if p.suffix == ".json":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ConfigError("--gains", str(path), f"not valid JSON ({exc.msg})") from None
+        data = read_json(p, "--gains")
         gains = data.get("best_gains") if isinstance(data, dict) else None
         if isinstance(data, dict) and isinstance(data.get("chosen_gains"), dict):
             gains = data["chosen_gains"]
         if gains is None:
             raise ConfigError("--gains", str(path), "a result.json needs 'best_gains'")
     else:
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError("--gains", str(path), f"TOML syntax error: {exc}") from None
+        data = read_toml(p, "--gains")
         gains = data.get("gains", data)
     if label is None:
         label = p.parent.name if p.name == "result.json" and p.parent.name else p.stem

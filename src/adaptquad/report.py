@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ResultExistsError
 from .fileio import write_atomic
 from .scenario import OUTPUTS, load_scenario
 
@@ -135,18 +134,26 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
               settings: tuple[int, ...] = (0, 1, 2, 3), workers: int | None = None) -> Path:
     """Run the whole reproduction into ``out_dir``; return the path of REPORT.md.
 
-    An existing folder is resumed (finished tuning subregions are kept) unless it holds a
-    finished report and ``force`` is false, in which case ResultExistsError is raised.
+    An interrupted reproduction is resumed (finished tuning subregions are kept); a finished
+    one raises ResultExistsError unless ``force`` is true, which replaces the folder's content.
+    The folder follows the output-folder protocol of :mod:`adaptquad.outdir`.
     """
+    from .outdir import open_output
+
+    out = Path(out_dir)
+    with open_output(out, "reproduce", force=force, resume=True) as folder:
+        path = _reproduce(out, quick, progress, budget, settings, workers)
+        folder.complete()
+    return path
+
+
+def _reproduce(out: Path, quick: bool, progress: bool, budget: Budget | None,
+               settings: tuple[int, ...], workers: int | None) -> Path:
     from . import plots
     from .objective import tune_scenario
     from .simulate import simulate
 
-    out = Path(out_dir)
     report_path = out / "REPORT.md"
-    if report_path.exists() and not force:
-        raise ResultExistsError(f"{out} already holds a finished reproduction; pass --force to "
-                                f"run it again")
     out.mkdir(parents=True, exist_ok=True)
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)
@@ -321,14 +328,23 @@ def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
         "tuning.budget": budget.tune_budget, "tuning.validation_samples": budget.tune_validation,
         "tuning.rescore_top": budget.tune_rescore[0],
         "tuning.rescore_samples": budget.tune_rescore[1]})
+    from .robust import ablation
+
     rows, hist = [], {}
     paper = None
-    for m in TUNING_METHODS:
-        r = tune_robust(base.replace(**{"tuning.method": m}), out / "tuning" / m)
+    default = base.tuning.method
+    runs = [(m, "full") for m in TUNING_METHODS] + [(default, "no-adaptation"),
+                                                   (default, "no-observer")]
+    for m, ab in runs:
+        label = m if ab == "full" else f"{m}, {ab.replace('-', ' ')}"
+        r = tune_robust(ablation(base, ab).replace(**{"tuning.method": m}),
+                        out / "tuning" / label.replace(", ", "-").replace(" ", "-"))
         ch = r["validation"]["chosen"]
-        paper = next(c for c in r["validation"]["candidates"] if c["label"] == "paper row 1")
-        rows.append((m, r, ch))
-        hist[m] = r["history"]
+        if ab == "full":
+            paper = next(c for c in r["validation"]["candidates"]
+                         if c["label"] == "paper row 1")
+            hist[m] = r["history"]
+        rows.append((label, r, ch))
     _plot_histories(hist, figdir / "tuning_history.png")
     t = base.tuning
     lines = ["## Tuning beyond the paper", "",
@@ -348,11 +364,14 @@ def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
     lines.append(f"| paper's row-1 gains | - | {_fmt(paper['mean'])} | {_fmt(paper['cvar95'])} "
                  f"| {100 * paper['success_rate']:.1f} % | {paper['diverged']} | lambda = "
                  "0.8193, gamma1 = 0.3193, k_d = 0.5686 (the scenario's design) |")
-    lines += ["", "Success (complete, all four outputs inside the 0.01 m / 0.01 rad band at the "
-              "end) is bounded by physics here: in about 9 % of the samples the drawn mass, "
-              "thrust coefficient and disturbance amplitude ask for more upward acceleration "
-              "than the rotors can give at 279 rad/s, so no controller holds z within 1 cm "
-              "(docs/tuning.md).", "", "![history](figures/tuning_history.png)"]
+    lines += ["", f"The last two rows tune the same controller ({default}, same budget) with "
+              "the adaptation switched off (a_hat held at its initial value: PD with gravity "
+              "compensation) and with the observer switched off. Success (complete, all four "
+              "outputs inside the 0.01 m / 0.01 rad band at the end) is bounded by physics "
+              "here: in about 9 % of the samples the drawn mass, thrust coefficient and "
+              "disturbance amplitude ask for more upward acceleration than the rotors can give "
+              "at 279 rad/s, and z cannot stay within 1 cm (docs/tuning.md).", "",
+              "![history](figures/tuning_history.png)"]
     return "\n".join(lines)
 
 

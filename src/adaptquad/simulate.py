@@ -23,8 +23,11 @@ MAX_RECORD_BYTES = 4e9
 GAIN_OFFSETS = {"lambda": K.P_LAMBDA, "gamma1": K.P_GAMMA1, "k_d": K.P_KD, "gamma2": K.P_GAMMA2}
 
 
+@np.errstate(all="ignore")  # overflows are checked below or become the kernel's statuses
 def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     """The kernel parameter row for a scenario (integration step ``dt``; default: the scenario)."""
+    from .errors import ConfigError
+
     dt = sc.simulation.dt_s if dt is None else dt
     P = np.zeros(K.N_P)
     v = sc.vehicle
@@ -66,6 +69,10 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_CHI0:K.P_CHI0 + 8] = dist.chi0
     phi = expm(A * dt)
     phih = expm(A * (0.5 * dt))
+    if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(phih))):
+        raise ConfigError("disturbance.A", "(matrix)",
+                          f"exp(A dt) is not finite at dt = {dt} s; the exosystem's entries are "
+                          "too large for the integration step")
     P[K.P_PHI:K.P_PHI + 64] = phi.ravel()
     P[K.P_C:K.P_C + 32] = C.ravel()
     P[K.P_CPHIH:K.P_CPHIH + 32] = (C @ phih).ravel()
@@ -80,6 +87,9 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_NOMINAL_INV:K.P_NOMINAL_INV + 4] = 1.0 / ahat0
     if obs.enabled:
         Lv = obs.gain_matrix(A, C)
+        if not np.all(np.isfinite(Lv)):
+            raise ConfigError("observer.poles", list(obs.poles),
+                              "the observer gains they give overflow; choose poles closer to 0")
     else:
         Lv = np.zeros((8, 4))
     _write_observer(P[None, :], np.array([True]), Lv, A, C)
@@ -295,6 +305,29 @@ def _run(P: np.ndarray, sim_dt: float, ratio: int, n_steps: int, n_rec: int,
     return S, R
 
 
+def n_records(sc: Scenario) -> int:
+    """Recorded samples of a flight of ``sc`` (every record_every-th control sample)."""
+    sim = sc.simulation
+    n_ctrl = -(-sim.n_steps // sim.ratio)
+    return -(-n_ctrl // sim.record_every)
+
+
+# bytes per recorded sample: the kernel's record and the SimResult's copies (2 x N_R doubles);
+# writing adds the CSV table and its columns (2 x 55) and the figures' working arrays (~32)
+_FLIGHT_BYTES = 8 * 2 * K.N_R
+_WRITE_BYTES = 8 * (2 * 55 + 32)
+
+
+def check_flight_memory(sc: Scenario, writing: bool = True) -> None:
+    """Refuse (ConfigError naming simulation.duration_s) a flight whose record, and with
+    ``writing`` its result files, cannot fit in the memory this process can get."""
+    from .memory import check
+
+    per_sample = _FLIGHT_BYTES + (_WRITE_BYTES if writing else 0)
+    check(n_records(sc) * per_sample + 64e6, "simulation.duration_s", sc.simulation.duration_s,
+          "shorten the flight or raise simulation.record_every (records every n-th sample)")
+
+
 def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = None,
              seed: int | None = None) -> SimResult:
     """Run one flight of a scenario with its trajectory recorded.
@@ -306,22 +339,23 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
     flight of that sample in a Monte-Carlo study (:mod:`adaptquad.montecarlo`).
     """
     sim = sc.simulation
-    if sample is not None:
-        from .uncertainty import sample_rows
-
-        P = sample_rows(sc, [sample], seed)[0][0]
-    else:
-        P = build_params(sc)
-    if gains:
-        set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float))
-    n_ctrl = -(-sim.n_steps // sim.ratio)
-    n_rec = -(-n_ctrl // sim.record_every)
+    n_rec = n_records(sc)
     if n_rec * K.N_R * 8 > MAX_RECORD_BYTES:
         from .errors import ConfigError
 
         raise ConfigError("simulation.record_every", sim.record_every,
                           f"the record would take {n_rec * K.N_R * 8 / 1e9:.1f} GB; raise "
                           f"record_every so that it stays below {MAX_RECORD_BYTES / 1e9:.0f} GB")
+    check_flight_memory(sc, writing=False)
+    with np.errstate(all="ignore"):
+        if sample is not None:
+            from .uncertainty import sample_rows
+
+            P = sample_rows(sc, [sample], seed)[0][0]
+        else:
+            P = build_params(sc)
+        if gains:
+            set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float))
     S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every)
     r = R[0]
     n = int(np.sum(np.isfinite(r[:, K.R_T])))
@@ -372,4 +406,4 @@ def simulate_batch(P: np.ndarray, sc: Scenario, dt: float | None = None,
 
 
 __all__ = ["simulate", "simulate_batch", "build_params", "set_gains", "SimResult", "Summary",
-           "OUTPUTS", "PARAMS"]
+           "OUTPUTS", "PARAMS", "n_records", "check_flight_memory"]
