@@ -87,7 +87,7 @@ def test_simulate_hover_writes_the_folder(tmp_path, capsys):
     assert main(["simulate", "hover", *FAST, "--out", str(out)]) == 0
     stdout = capsys.readouterr().out
     assert len(stdout.splitlines()) == 1
-    assert "ok" in stdout and "J = " in stdout and "max |e|" in stdout
+    assert "ok" in stdout and "J (tracking) = " in stdout and "max |e|" in stdout
     m = _check_flight_folder(out)
     assert m["status"] == "ok"
     sc = load_scenario(out / "scenario.toml")  # the resolved scenario round-trips

@@ -133,7 +133,9 @@ def _flight_line(label: str, result, folder: Path) -> str:
         return "n/a" if v is None or not math.isfinite(v) else f"{v * scale:.3g}"
 
     deg = 180.0 / math.pi
-    return (f"{label}: {m['status']} ({m['status_message']}), J = {result.cost:.6g}, "
+    form = m["index"]["form"]
+    return (f"{label}: {m['status']} ({m['status_message']}), J ({form}) = "
+            f"{m['index']['j']:.6g}, "
             f"max |e| z {mx('z')} m, phi {mx('phi', deg)} deg, theta {mx('theta', deg)} deg, "
             f"psi {mx('psi', deg)} deg -> {folder}")
 
