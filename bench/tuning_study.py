@@ -32,12 +32,17 @@ def main(argv=None) -> int:
     ap.add_argument("--ablations", default="no-adaptation,no-observer",
                     help="also tune these (adaptquad.robust.ablation) with the first method")
     ap.add_argument("--validate-top", type=int, default=5)
+    ap.add_argument("--seed-start", type=int, default=0, help="first seed (to extend a study)")
     ap.add_argument("--other-seeds", type=int, default=None,
                     help="seeds for the methods after the first (default: --seeds)")
     ap.add_argument("--ablation-seeds", type=int, default=None,
                     help="seeds for the ablations (default: --seeds)")
     ap.add_argument("--out", default="bench/tuning_study_results.json")
+    ap.add_argument("--merge", nargs="+", metavar="FILE",
+                    help="do not run: combine these result files into --out and print the table")
     a = ap.parse_args(argv)
+    if a.merge:
+        return merge(a.merge, a.out)
 
     from adaptquad.robust import ablation, describe, tune_robust
     from adaptquad.scenario import load_scenario
@@ -53,7 +58,7 @@ def main(argv=None) -> int:
         return a.seeds if method == methods[0] else (a.other_seeds or a.seeds)
 
     for method, ab in configs:
-        for seed in range(n_seeds(method, ab)):
+        for seed in range(a.seed_start, a.seed_start + n_seeds(method, ab)):
             sc = ablation(base, ab).replace(**{
                 "tuning.method": method, "tuning.seed": seed, "tuning.budget": a.budget,
                 "tuning.validate_top": a.validate_top,
@@ -77,6 +82,18 @@ def main(argv=None) -> int:
             with open(a.out, "w") as fh:  # partial results survive an interruption
                 json.dump({"scenario": a.scenario, "budget": a.budget, "runs": runs}, fh,
                           indent=1)
+    table = summarise(runs, a.budget)
+    out = {"scenario": a.scenario, "budget": a.budget, "seeds": a.seeds,
+           "validation_samples": a.validation, "table": table, "runs": runs}
+    with open(a.out, "w") as fh:
+        json.dump(out, fh, indent=1)
+    print(markdown(table))
+    return 0
+
+
+def summarise(runs: list, budget: int) -> dict:
+    """Per method: median and IQR over seeds of the training best at budget fractions and of
+    the validated scores; divergences; spread of the validated mean (max - min) / median."""
     table = {}
     for method in dict.fromkeys(r["method"] for r in runs):
         rs = [r for r in runs if r["method"] == method]
@@ -91,11 +108,11 @@ def main(argv=None) -> int:
             for r in rs:
                 f = np.array(r["history"]["flights"])
                 b = np.array(r["history"]["best_cost"])
-                k = np.searchsorted(f, frac * a.budget, side="right") - 1
+                k = np.searchsorted(f, frac * budget, side="right") - 1
                 vals.append(float(b[k]) if k >= 0 else float("nan"))
             at[str(frac)] = [float(np.median(vals)), float(np.percentile(vals, 25)),
                              float(np.percentile(vals, 75))]
-        table[method] = {"training_at_budget_fraction": at,
+        table[method] = {"n": len(rs), "training_at_budget_fraction": at,
                          "validated_mean": q("validated_mean"),
                          "validated_cvar95": q("validated_cvar95"),
                          "validated_success": q("validated_success"), "wall_s": q("wall_s"),
@@ -104,11 +121,40 @@ def main(argv=None) -> int:
                              (max(r["validated_mean"] for r in rs)
                               - min(r["validated_mean"] for r in rs))
                              / np.median([r["validated_mean"] for r in rs]))}
-    out = {"scenario": a.scenario, "budget": a.budget, "seeds": a.seeds,
-           "validation_samples": a.validation, "table": table, "runs": runs}
-    with open(a.out, "w") as fh:
-        json.dump(out, fh, indent=1)
-    print(json.dumps(table, indent=1))
+    return table
+
+
+def markdown(table: dict) -> str:
+    """The study as a markdown table."""
+    lines = ["| method | seeds | validated mean J: median [IQR] | spread over seeds | CVaR95 "
+             "median | success median | diverged (all runs) | training best at 10 % / 50 % / "
+             "100 % of the budget (median) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for m, t in table.items():
+        vm = t["validated_mean"]
+        tr = t["training_at_budget_fraction"]
+        lines.append(f"| {m} | {t['n']} | {vm[0]:.4f} [{vm[1]:.4f}, {vm[2]:.4f}] | "
+                     f"{100 * t['spread_validated_mean']:.1f} % | "
+                     f"{t['validated_cvar95'][0]:.3f} | {100 * t['validated_success'][0]:.1f} % | "
+                     f"{t['diverged_total']} | {tr['0.1'][0]:.4f} / {tr['0.5'][0]:.4f} / "
+                     f"{tr['1.0'][0]:.4f} |")
+    return "\n".join(lines)
+
+
+def merge(files: list, out: str) -> int:
+    """Combine the runs of several result files (later files add runs) and print the table."""
+    runs, budget = [], None
+    for f in files:
+        with open(f) as fh:
+            d = json.load(fh)
+        budget = d["budget"] if budget is None else budget
+        if d["budget"] != budget:
+            raise SystemExit(f"{f}: budget {d['budget']} differs from {budget}")
+        runs += d["runs"]
+    table = summarise(runs, budget)
+    with open(out, "w") as fh:
+        json.dump({"budget": budget, "table": table, "runs": runs}, fh, indent=1)
+    print(markdown(table))
     return 0
 
 
