@@ -464,6 +464,10 @@ def test_reproduce_quick_real(tmp_path, capsys):
     assert capsys.readouterr().out == ""
     reports = list(out.glob("*.md"))
     assert reports and reports[0].read_text().strip()
+    text = reports[0].read_text()
+    for section in ("## Robustness", "## Tuning beyond the paper", "paper's row-1 gains"):
+        assert section in text
+    assert (out / "robustness" / "summary.json").is_file()
     # a finished reproduction is not overwritten without --force
     assert main(["reproduce", "--quick", "--out", str(out)]) == 2
     _one_error(capsys, "force")
