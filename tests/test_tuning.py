@@ -364,11 +364,14 @@ def test_resume_after_deleting_two_subregions(tmp_path):
     os.remove(tmp_path / "subregions" / "0002.json")
     os.remove(tmp_path / "subregions" / "0006.npz")
     obj = Counting()
-    again = run_tuning(
-        small_spec(chunk_size=2),
-        obj,
-        out_dir=tmp_path,  # other chunking: same results
-    )
+    from adaptquad.errors import AdaptquadWarning
+
+    with pytest.warns(AdaptquadWarning, match="0006.npz is missing"):  # a half-deleted pair
+        again = run_tuning(
+            small_spec(chunk_size=2),
+            obj,
+            out_dir=tmp_path,  # other chunking: same results
+        )
     assert obj.calls == 11 and obj.rows == 2 * 4 * 11  # only the two missing ones, as one chunk
     assert result_json(tmp_path) == before
     assert_same(again, run_tuning(spec, Rastrigin()))

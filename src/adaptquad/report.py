@@ -353,8 +353,10 @@ def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
              f"gains on a log scale in [{t.lower[0]:g}, {t.upper[0]:g}] and four design "
              f"choices, docs/tuning.md), each candidate scored by the mean of the "
              f"tracking index (docs/tuning.md) over {t.samples} training samples of the "
-             f"uncertainty (stream 1), the best {t.validate_top} validated on "
-             f"{budget.tune_validation} held-out samples (stream 2), all on the same samples.", "",
+             f"uncertainty (stream 1), the best {budget.tune_rescore[0]} re-scored on "
+             f"{budget.tune_rescore[1]}, the best {t.validate_top} of those validated on "
+             f"{budget.tune_validation} held-out samples (stream 2), all on the same samples. "
+             "The study over seeds behind the default method: docs/tuning.md.", "",
              "| method | flights | validated mean J | CVaR95 | success | diverged | chosen "
              "|", "| --- | --- | --- | --- | --- | --- | --- |"]
     for m, r, ch in rows:
