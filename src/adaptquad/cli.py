@@ -241,8 +241,7 @@ def _cmd_montecarlo(args, con: _Console, argv: list[str]) -> int:
         bar, close = _progress_bar(con, f"montecarlo {sc.name}", None, unit="chunk")
         try:
             study = run_study(sc, args.samples, seed=seed, gain_sets=sets, record=args.record,
-                              workers=args.workers, dask=args.dask, out_dir=out, progress=bar,
-                              force=args.force)
+                              workers=args.workers, dask=args.dask, out_dir=out, progress=bar)
         finally:
             close()
         summary = write_study(study, out, command=[PROG, *argv], started=started)

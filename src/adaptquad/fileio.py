@@ -13,6 +13,14 @@ from pathlib import Path
 from typing import Any
 
 
+def json_digest(obj: Any) -> str:
+    """A short, stable identity of a JSON-able object (16 hex digits of its sorted-key SHA-256)."""
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

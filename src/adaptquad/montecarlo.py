@@ -27,8 +27,6 @@ so settling statistics are censored at the duration. CVaR95 is the mean of the w
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -38,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError
+from .fileio import json_digest
 from .kernels import layout as K
 from .scenario import GAIN_NAMES, OUTPUTS, Scenario, scenario_to_dict, to_toml
 from .uncertainty import STREAM_STUDY, draw, sample_rows, value_columns
@@ -122,13 +121,9 @@ def load_gain_set(path: str | Path, label: str | None = None) -> GainSet:
 
 
 def scenario_gain_set(sc: Scenario) -> GainSet:
-    """The scenario's own gains, labelled ``scenario``."""
-    g = sc.gains
-    items = []
-    for name, vals in (("lambda", g.lambda_), ("gamma1", g.gamma1), ("k_d", g.k_d),
-                       ("gamma2", g.gamma2)):
-        items += [(f"{name}.{o}", float(v)) for o, v in zip(OUTPUTS, vals, strict=True)]
-    return GainSet("scenario", tuple(items), source=f"{sc.name} [gains]")
+    """The scenario's own gains (one entry per channel), labelled ``scenario``."""
+    return GainSet("scenario", _check_gains("gains", sc.gains.as_dict()),
+                   source=f"{sc.name} [gains]")
 
 
 # ------------------------------------------------------------------------------ statistics
@@ -145,13 +140,17 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     return (lo, hi)
 
 
-def cvar(x, alpha: float = 0.95) -> float:
-    """Mean of the worst ``ceil((1 - alpha) n)`` values (upper tail) of ``x``."""
-    x = np.sort(np.asarray(x, dtype=float))
-    if x.size == 0:
-        return math.nan
-    k = max(1, math.ceil((1.0 - alpha) * x.size - 1e-9))
-    return float(np.mean(x[-k:]))
+def cvar(x, alpha: float = 0.95, axis: int | None = None):
+    """Mean of the worst ``ceil((1 - alpha) n)`` values (upper tail) of ``x``: a float over all
+    of ``x``, or an array of them along ``axis``."""
+    x = np.asarray(x, dtype=float)
+    x = x.ravel() if axis is None else np.moveaxis(x, axis, -1)
+    n = x.shape[-1]
+    if n == 0:
+        return math.nan if axis is None else np.full(x.shape[:-1], math.nan)
+    k = max(1, math.ceil((1.0 - alpha) * n - 1e-9))
+    tail = np.sort(x, axis=-1)[..., -k:].mean(axis=-1)
+    return float(tail) if axis is None else tail
 
 
 def _stats(x: np.ndarray, ids: np.ndarray) -> dict:
@@ -227,10 +226,6 @@ class Study:
         return int(self.ids.size)
 
 
-def _digest(obj: Any) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
 def _chunks(n: int, record: int) -> list[tuple[int, int, bool]]:
     """(start, stop, recorded) execution chunks: the recorded samples first, then CHUNK each."""
     out = []
@@ -244,15 +239,19 @@ def _chunks(n: int, record: int) -> list[tuple[int, int, bool]]:
     return out
 
 
+def _n_control(sc: Scenario) -> int:
+    """Control samples of a flight."""
+    return -(-sc.simulation.n_steps // sc.simulation.ratio)
+
+
 def _decimation(sc: Scenario, points: int = 400) -> int:
-    n_ctrl = -(-sc.simulation.n_steps // sc.simulation.ratio)
-    return max(1, n_ctrl // points)
+    """Record every n-th control sample so that a recorded flight has about ``points``."""
+    return max(1, _n_control(sc) // points)
 
 
 def _fly_chunk(task):
     """Worker task: fly samples [start, stop) with one gain set; return (raw, recorded)."""
-    from .kernels.flight import empty_outputs, fly_batch
-    from .simulate import set_design
+    from .simulate import _run, set_design
 
     sc, seed, gains, start, stop, recorded, stream = task
     sim = sc.simulation
@@ -261,11 +260,8 @@ def _fly_chunk(task):
         names = [k for k, _ in gains]
         set_design(P, sc, names, np.array([[v for _, v in gains]] * P.shape[0]))
     every = _decimation(sc) if recorded else 1
-    n_ctrl = -(-sim.n_steps // sim.ratio)
-    n_rec = -(-n_ctrl // every) if recorded else 0
-    S, R = empty_outputs(P.shape[0], n_rec)
-    fly_batch(np.ascontiguousarray(P), float(sim.dt_s), int(sim.ratio), int(sim.n_steps),
-              int(every), S, R)
+    n_rec = -(-_n_control(sc) // every) if recorded else 0
+    S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, every)
     rec = None
     if recorded:
         rec = {"t": R[0, :, K.R_T].copy(), "q": R[:, :, K.R_Y + 2:K.R_Y + 6].copy(),
@@ -287,7 +283,7 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
               gain_sets: list[GainSet] | None = None, include_scenario: bool = True,
               record: int = 200, workers: int | None = None, dask: str | None = None,
               out_dir: str | Path | None = None, progress: Callable[[int, int], None] | None
-              = None, force: bool = False, stream: int = STREAM_STUDY) -> Study:
+              = None, stream: int = STREAM_STUDY) -> Study:
     """Fly ``n_samples`` samples of ``sc``'s uncertainty with each gain set.
 
     Parameters
@@ -328,13 +324,13 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
     record = max(0, min(int(record), n_samples))
     ids = np.arange(n_samples)
     chunks = _chunks(n_samples, record)
-    sc_id = _digest(scenario_to_dict(sc))
+    sc_id = json_digest(scenario_to_dict(sc))
     tasks, keys = [], []
     for gi, g in enumerate(sets):
         for (a, b, rec) in chunks:
             tasks.append((sc, seed, g.gains, a, b, rec, stream))
-            keys.append((gi, a, b, rec, _digest([sc_id, seed, stream, g.gains, a, b, rec,
-                                                 _decimation(sc) if rec else 1])))
+            keys.append((gi, a, b, rec, json_digest([sc_id, seed, stream, g.gains, a, b, rec,
+                                                     _decimation(sc) if rec else 1])))
     results: dict[int, Any] = {}
     cdir = Path(out_dir) / "chunks" if out_dir is not None else None
     if cdir is not None:

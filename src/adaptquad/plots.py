@@ -15,7 +15,8 @@ from matplotlib.figure import Figure
 
 __all__ = ["plot_tracking", "plot_estimates", "plot_disturbance", "plot_hover_comparison",
            "plot_xy", "plot_rotors", "plot_lyapunov", "plot_pso_history", "plot_particles",
-           "plot_ecdf", "plot_envelopes", "plot_sensitivity", "save_figure"]
+           "plot_ecdf", "plot_envelopes", "plot_sensitivity", "plot_tuning_history",
+           "save_figure"]
 
 _OUT_LABELS = ("z [m]", r"$\phi$ [deg]", r"$\theta$ [deg]", r"$\psi$ [deg]")
 _OUT_SCALE = np.array([1.0, 180 / np.pi, 180 / np.pi, 180 / np.pi])
@@ -235,6 +236,13 @@ _ECDF_METRICS = (("j", "J (eq. 31)", 1.0), ("settling_z_s", "z settling time [s]
                  ("rms_z", "RMS $e_z$ [m]", 1.0))
 
 
+def _wide(values) -> bool:
+    """True when the positive finite values span more than two decades (use a log axis)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v) & (v > 0)]
+    return bool(v.size) and v.max() / v.min() > 100
+
+
 def plot_ecdf(study, metrics=_ECDF_METRICS, fig: Figure | None = None) -> Figure:
     """ECDF of key metrics of a Monte-Carlo study, one curve per gain set (log x where the
     values span more than two decades)."""
@@ -244,10 +252,8 @@ def plot_ecdf(study, metrics=_ECDF_METRICS, fig: Figure | None = None) -> Figure
         for g in study.gain_sets:
             x = np.sort(np.asarray(study.tables[g.label][key], dtype=float) * scale)
             ax.step(x, np.arange(1, n + 1) / n, where="post", label=g.label)
-        pos = np.concatenate([np.asarray(study.tables[g.label][key]) * scale
-                              for g in study.gain_sets])
-        pos = pos[np.isfinite(pos) & (pos > 0)]
-        if pos.size and pos.max() / pos.min() > 100:
+        if _wide(np.concatenate([np.asarray(study.tables[g.label][key]) * scale
+                                 for g in study.gain_sets])):
             ax.set_xscale("log")
         ax.set_xlabel(label)
         ax.set_ylabel("fraction of flights")
@@ -305,9 +311,8 @@ def plot_sensitivity(study, metric: str = "j", fig: Figure | None = None) -> Fig
     for gi, g in enumerate(study.gain_sets):
         y = np.asarray(study.tables[g.label][metric], dtype=float)
         ax.scatter(x, y, s=4, alpha=0.5, color=f"C{gi}", label=g.label)
-    y_all = np.concatenate([np.asarray(study.tables[g.label][metric]) for g in study.gain_sets])
-    y_pos = y_all[np.isfinite(y_all) & (y_all > 0)]
-    if y_pos.size and y_pos.max() / y_pos.min() > 100:
+    if _wide(np.concatenate([np.asarray(study.tables[g.label][metric])
+                             for g in study.gain_sets])):
         ax.set_yscale("log")
     ax.set_xlabel(name)
     ax.set_ylabel(metric)
@@ -316,6 +321,23 @@ def plot_sensitivity(study, metric: str = "j", fig: Figure | None = None) -> Fig
     others = ", ".join(f"{n} {r:+.2f}" for n, r in ranks[1:4])
     ax.set_title(f"most influential: {name} (Spearman rho = {rho:+.2f}, {first})\n"
                  f"next: {others}", fontsize="small")
+    return fig
+
+
+def plot_tuning_history(histories: dict, title: str = "", ax=None,
+                        fig: Figure | None = None) -> Figure:
+    """Best-so-far training score against flights, one line per run: ``histories`` maps a
+    label to a robust tuning result's ``history`` (``flights``, ``best_cost``)."""
+    fig, ax = _single(ax, fig, figsize=(7.0, 4.5))
+    for label, h in histories.items():
+        if h["flights"]:
+            ax.step(h["flights"], h["best_cost"], where="post", label=label)
+    ax.set_xlabel("flights")
+    ax.set_ylabel("best training score (mean J)")
+    ax.set_yscale("log")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.suptitle(title or "Best-so-far against flights")
     return fig
 
 

@@ -345,7 +345,10 @@ def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
                          if c["label"] == "paper row 1")
             hist[m] = r["history"]
         rows.append((label, r, ch))
-    _plot_histories(hist, figdir / "tuning_history.png")
+    from . import plots
+
+    plots.save_figure(plots.plot_tuning_history(
+        hist, "Best-so-far against flights, sim3-uncertain"), figdir / "tuning_history.png")
     t = base.tuning
     lines = ["## Tuning beyond the paper", "",
              f"`adaptquad tune sim3-uncertain --method M --budget {budget.tune_budget}` for "
@@ -375,25 +378,6 @@ def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
               "at 279 rad/s, and z cannot stay within 1 cm (docs/tuning.md).", "",
               "![history](figures/tuning_history.png)"]
     return "\n".join(lines)
-
-
-def _plot_histories(hist: dict, path: Path) -> None:
-    from matplotlib.figure import Figure
-
-    from . import plots
-
-    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
-    ax = fig.add_subplot(1, 1, 1)
-    for m, h in hist.items():
-        if h["flights"]:
-            ax.step(h["flights"], h["best_cost"], where="post", label=m)
-    ax.set_xlabel("flights")
-    ax.set_ylabel("best training score (mean J)")
-    ax.set_yscale("log")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    fig.suptitle("Best-so-far against flights, sim3-uncertain")
-    plots.save_figure(fig, path)
 
 
 def _fig7(res, figdir: Path, plots) -> None:

@@ -39,7 +39,6 @@ history; a rerun with the same spec continues from it and ends with the same res
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from collections.abc import Callable
@@ -50,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError, ResultExistsError
+from .fileio import json_digest
 from .kernels import layout as K
 from .scenario import Scenario, scenario_to_dict
 from .uncertainty import STREAM_TRAIN, sample_rows
@@ -72,19 +72,18 @@ def space_of(sc: Scenario):
 
 def _fly_rows(task):
     """Worker task: fly kernel rows; return the summaries."""
-    from .kernels.flight import empty_outputs, fly_batch
+    from .simulate import _run
 
     P, dt, ratio, n_steps = task
-    S, R = empty_outputs(P.shape[0], 0)
-    fly_batch(np.ascontiguousarray(P), dt, ratio, n_steps, 1, S, R)
-    return S
+    return _run(P, dt, ratio, n_steps, 0, 1)[0]
 
 
 class RobustObjective:
     """Search vectors (gains) -> aggregated index over the K training flights.
 
     ``objective(X) -> (n,)`` for gains ``X`` (n, dim) in the order of ``names``;
-    :meth:`flights` gives the per-flight indices (n, K).
+    :meth:`flights` gives the per-flight indices (n, K). ``executor`` (default: this process)
+    runs the kernel chunks.
     """
 
     def __init__(self, sc: Scenario, names, *, samples: int | None = None,
@@ -106,8 +105,11 @@ class RobustObjective:
         else:
             self.base = base[None, :]
         self.k = self.base.shape[0]
+        if executor is None:
+            from .parallel import SerialExecutor
+
+            executor = SerialExecutor()
         self.executor = executor
-        self.n_flights = 0
 
     def flights(self, X: np.ndarray) -> np.ndarray:
         """Index of every (candidate, training sample): shape (n, K)."""
@@ -121,14 +123,9 @@ class RobustObjective:
         tasks = [(P[a:a + ROWS_PER_TASK], self.dt, 1, self.n_steps)
                  for a in range(0, P.shape[0], ROWS_PER_TASK)]
         out: list[Any] = [None] * len(tasks)
-        if self.executor is None:
-            for i, t in enumerate(tasks):
-                out[i] = _fly_rows(t)
-        else:
-            for i, S in self.executor.map_unordered(_fly_rows, tasks):
-                out[i] = S
+        for i, S in self.executor.map_unordered(_fly_rows, tasks):
+            out[i] = S
         raw = np.concatenate(out)
-        self.n_flights += raw.shape[0]
         return scenario_index(raw, self.sc, control_period=self.dt).reshape(n, self.k)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
@@ -137,11 +134,10 @@ class RobustObjective:
 
 
 def aggregate_costs(J: np.ndarray, how: str) -> np.ndarray:
-    """Mean or CVaR95 (mean of the worst ceil(0.05 K)) of each row of J (n, K)."""
-    if how == "mean":
-        return J.mean(axis=1)
-    k = max(1, math.ceil(0.05 * J.shape[1] - 1e-9))
-    return np.sort(J, axis=1)[:, -k:].mean(axis=1)
+    """Mean or CVaR95 (:func:`adaptquad.montecarlo.cvar`) of each row of J (n, K)."""
+    from .montecarlo import cvar
+
+    return J.mean(axis=1) if how == "mean" else cvar(J, axis=1)
 
 
 @dataclass
@@ -153,10 +149,7 @@ class _Run:
 
 def _spec(sc: Scenario) -> dict:
     t = sc.tuning
-    d = scenario_to_dict(sc)
-    return {"scenario": sc.name,
-            "scenario_sha256": hashlib.sha256(json.dumps(d, sort_keys=True, default=str)
-                                              .encode()).hexdigest()[:16],
+    return {"scenario": sc.name, "scenario_sha256": json_digest(scenario_to_dict(sc)),
             "method": t.method, "budget": t.budget, "samples": t.samples,
             "aggregate": t.aggregate, "seed": t.seed, "popsize": t.popsize,
             "parameters": list(t.parameters), "lower": list(t.lower), "upper": list(t.upper),
@@ -166,12 +159,6 @@ def _spec(sc: Scenario) -> dict:
             "starts": t.starts}
 
 
-def _write(path: Path, obj) -> None:
-    from .results import write_json
-
-    write_json(path, obj)
-
-
 def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None = None,
                 dask: str | None = None, progress: Callable[[int, int], None] | None = None,
                 force: bool = False, validate: bool = True) -> dict:
@@ -179,6 +166,7 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
     (also written to ``out_dir/result.json``). See the module docstring."""
     from .optimizers import make_optimizer, restore_optimizer
     from .parallel import make_executor
+    from .results import write_json
 
     t = sc.tuning
     space = space_of(sc)
@@ -214,8 +202,7 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
         run.flights += list(st["flights"])
     opt = None
     with make_executor(workers=workers, dask=dask) as ex:
-        objective = RobustObjective(sc, space.names, executor=None if workers in (None, 0, 1)
-                                    and dask is None else ex)
+        objective = RobustObjective(sc, space.names, executor=ex)
         k = objective.k
         rescore = t.rescore_samples * t.rescore_top if (validate and sc.uncertainty.active
                                                          and t.rescore_samples) else 0
@@ -262,7 +249,7 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
                                          for x in costs])
                     cur["flights"].append(used * k)
                     if state_path is not None:
-                        _write(state_path, {"spec": spec, "starts": starts})
+                        write_json(state_path, {"spec": spec, "starts": starts})
                 if progress:
                     progress(used * k, budget_c * k)
     allU = np.concatenate(run.U) if run.U else np.zeros((0, space.dim))
@@ -293,9 +280,7 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
             # racing: the best diverse candidates on a larger training set (stream 1, samples
             # 0 .. rescore_samples - 1, a superset of the search's K), the best of them validated
             with make_executor(workers=workers, dask=dask) as ex:
-                big = RobustObjective(sc, space.names, samples=t.rescore_samples,
-                                      executor=None if workers in (None, 0, 1) and dask is None
-                                      else ex)
+                big = RobustObjective(sc, space.names, samples=t.rescore_samples, executor=ex)
                 second = big(X[picked])
             result["rescore"] = {"samples": t.rescore_samples, "flights": int(rescore),
                                  "candidates": [
@@ -317,7 +302,7 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
     result["best_gains"] = result.get("chosen_gains")
     result["best_cost"] = None if ib is None else float(allc[ib])
     if out is not None:
-        _write(out / "result.json", result)
+        write_json(out / "result.json", result)
     return result
 
 
@@ -424,10 +409,3 @@ def describe(gains: dict) -> str:
     return ", ".join(parts)
 
 
-def check_method(method: Any) -> str:
-    """Validate a method name (ConfigError naming tuning.method)."""
-    from .optimizers import METHODS
-
-    if method not in METHODS:
-        raise ConfigError("tuning.method", method, f"must be one of {', '.join(METHODS)}")
-    return method

@@ -508,7 +508,8 @@ class Cost:
             object.__setattr__(self, n, r)
 
     def tolerances(self, e0: np.ndarray) -> np.ndarray:
-        """Settling band per output for initial errors e0 (SI units)."""
+        """Settling band per output for initial errors e0 (SI units; shape (4,) or (n, 4),
+        the result broadcasting alike)."""
         if self.settling == "absolute":
             return np.full(4, self.abs_tol)
         tol = self.band * np.abs(e0)

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -356,17 +356,16 @@ def apply_draws(P: np.ndarray, sc, values: dict[str, np.ndarray]) -> None:
     if "b" in values or "d" in values:
         P[:, K.P_PLANT_ALLOC] = np.where((P[:, K.P_B_PLANT] != v.b) | (P[:, K.P_D_PLANT] != v.d),
                                          1.0, 0.0)
-    moved_attitude = False
+    moved_outputs = False  # z or an angle: the initial errors, hence relative bands, change
     for name, (i, deg) in _INITIAL.items():
         if name in values:
             x = np.asarray(values[name], dtype=float)
             P[:, K.P_X0 + i] = np.radians(x) if deg else x
-            moved_attitude = moved_attitude or 2 <= i <= 5
-    if moved_attitude and sc.cost.settling == "relative":
+            moved_outputs = moved_outputs or 2 <= i <= 5
+    if moved_outputs:
         qd0 = sc.reference.evaluate([0.0])[0]
         e0 = P[:, K.P_X0 + 2:K.P_X0 + 6] - qd0
-        tol = sc.cost.band * np.abs(e0)
-        P[:, K.P_SETTLE_TOL:K.P_SETTLE_TOL + 4] = np.where(tol > 0.0, tol, sc.cost.abs_tol)
+        P[:, K.P_SETTLE_TOL:K.P_SETTLE_TOL + 4] = sc.cost.tolerances(e0)
     if "disturbance_amplitude" in values or "disturbance_phase_rad" in values:
         A = np.asarray(sc.disturbance.A)
         chi0 = np.asarray(sc.disturbance.chi0)
@@ -425,8 +424,3 @@ def value_columns(unc: Uncertainty) -> list[tuple[str, str, int | None]]:
         else:
             cols += [(f"{name}.{OUTPUTS[i]}", unit, i) for i in range(w)]
     return cols
-
-
-def section_fields() -> list[str]:
-    """File keys of the section (for error messages and the schema)."""
-    return [f.name for f in fields(Uncertainty)]
