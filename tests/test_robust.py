@@ -144,3 +144,13 @@ def test_overlapping_parameters_refused():
         load_scenario("sim3-uncertain").replace(**{
             "tuning.parameters": ["lambda", "lambda.z"], "tuning.lower": [0.1, 0.1],
             "tuning.upper": [1.0, 1.0], "tuning.scale": "log"})
+
+
+def test_cli_budget_too_small_for_racing(tmp_path, capsys):
+    from adaptquad.cli import main
+
+    out = tmp_path / "t"
+    assert main(["tune", "sim3-uncertain", "--budget", "100", "--out", str(out)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "tuning.budget" in err[0]
+    assert not out.exists()  # refused before the folder is touched

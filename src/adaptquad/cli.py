@@ -282,8 +282,9 @@ def _gains_text(g: dict) -> str:
 def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
     from .outdir import open_output
     from .results import now_iso, provenance, write_json
-    from .robust import tune_robust
+    from .robust import check_budget, tune_robust
 
+    check_budget(sc)  # before the folder is touched
     started = now_iso()
     with open_output(out, "tune", force=args.force, resume=True, rerun_complete=True) as claim:
         bar, close = _progress_bar(con, f"tune {sc.name} ({sc.tuning.method})", None,
@@ -391,7 +392,8 @@ def _cmd_bench(args, con: _Console, argv: list[str]) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (usage errors raise instead of exiting)."""
     p = _Parser(prog=PROG, description="Robust adaptive control of quadrotors: simulate the "
-                "paper's flights, tune the gains with PSO, reproduce the paper.")
+                "paper's flights, study them under uncertainty, tune the gains, reproduce the "
+                "paper.")
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     p.add_argument("-q", "--quiet", action="store_true",
                    help="print nothing on stdout and show no progress bar")

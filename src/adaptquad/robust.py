@@ -159,6 +159,21 @@ def _spec(sc: Scenario) -> dict:
             "starts": t.starts}
 
 
+def check_budget(sc: Scenario, validate: bool = True) -> int:
+    """The racing stage's flights; ConfigError naming tuning.budget when the budget leaves the
+    search less than two generations' worth of candidates per start."""
+    t = sc.tuning
+    k = t.samples if sc.uncertainty.active else 1
+    rescore = t.rescore_samples * t.rescore_top if (validate and sc.uncertainty.active
+                                                     and t.rescore_samples) else 0
+    if rescore and t.budget - rescore < 2 * k * t.starts:
+        raise ConfigError("tuning.budget", t.budget,
+                          f"must exceed the racing stage's rescore_top x rescore_samples = "
+                          f"{rescore} flights by at least 2 x samples x starts = "
+                          f"{2 * k * t.starts}")
+    return rescore
+
+
 def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None = None,
                 dask: str | None = None, progress: Callable[[int, int], None] | None = None,
                 force: bool = False, validate: bool = True) -> dict:
@@ -204,13 +219,7 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
     with make_executor(workers=workers, dask=dask) as ex:
         objective = RobustObjective(sc, space.names, executor=ex)
         k = objective.k
-        rescore = t.rescore_samples * t.rescore_top if (validate and sc.uncertainty.active
-                                                         and t.rescore_samples) else 0
-        if rescore and t.budget - rescore < 2 * k * t.starts:
-            raise ConfigError("tuning.budget", t.budget,
-                              f"must exceed the racing stage's rescore_top x rescore_samples = "
-                              f"{rescore} flights by at least 2 x samples x starts = "
-                              f"{2 * k * t.starts}")
+        rescore = check_budget(sc, validate)
         budget_c = max(t.starts, (t.budget - rescore) // k)  # candidates of the search
         share = [budget_c // t.starts + (1 if r < budget_c % t.starts else 0)
                  for r in range(t.starts)]
