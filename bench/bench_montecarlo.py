@@ -35,7 +35,8 @@ def main(argv=None) -> int:
     import numba
 
     from adaptquad import montecarlo as mc
-    from adaptquad.kernels.flight import empty_outputs, fly_batch
+    from adaptquad.kernels import kernel
+    empty_outputs, fly_batch = kernel().empty_outputs, kernel().fly_batch
     from adaptquad.scenario import load_scenario
     from adaptquad.uncertainty import sample_rows
 

@@ -19,7 +19,11 @@ CHILD = """
 import time, statistics, numpy as np
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, set_gains
-from adaptquad.kernels.flight import empty_outputs, fly_batch
+try:  # the parts-and-driver kernel (one compiled driver per controller)
+    from adaptquad.kernels import kernel
+    empty_outputs, fly_batch = kernel().empty_outputs, kernel().fly_batch
+except ImportError:  # the single-file kernel before it
+    from adaptquad.kernels.flight import empty_outputs, fly_batch
 P = np.tile(build_params(load_scenario("sim3")), (512, 1))
 set_gains(P, ["lambda", "gamma1", "k_d"], np.random.default_rng(0).uniform(0.1, 5, (512, 3)))
 S, R = empty_outputs(512, 0); fly_batch(P, 1e-3, 1, 15000, 1, S, R)

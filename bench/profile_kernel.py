@@ -20,10 +20,12 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from adaptquad.kernels import layout as K
-from adaptquad.kernels.flight import empty_outputs, fly_batch
+from adaptquad.kernels import kernel
+from adaptquad.kernels import names as K
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, set_gains
+
+empty_outputs, fly_batch = kernel().empty_outputs, kernel().fly_batch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 

@@ -8,10 +8,12 @@ import numba
 import numpy as np
 import pytest
 
-from adaptquad.kernels import layout as K
-from adaptquad.kernels.flight import empty_outputs, fly_batch
+from adaptquad.kernels import kernel
+from adaptquad.kernels import names as K
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, set_gains, simulate, simulate_batch
+
+empty_outputs, fly_batch = kernel().empty_outputs, kernel().fly_batch
 
 DT = 1e-3
 N_STEPS = 2000

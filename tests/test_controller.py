@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adaptquad.kernels import layout as K
+from adaptquad.kernels import names as K
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import simulate
 
@@ -272,7 +272,7 @@ def test_projection_alone_bounds_but_rails(aw_runs):
 
 # ------------------------------------------------------------------------------ attitude priority
 def test_attitude_priority_keeps_torques():
-    from adaptquad.kernels.flight import _attitude_priority
+    from adaptquad.kernels.plant import attitude_priority as _attitude_priority
 
     lo, hi = 0.0, 279.0**2
     # inside the limits: unchanged
@@ -299,7 +299,8 @@ def test_attitude_priority_prevents_a_flip():
     """Held-out sample 15 (stream 2) of sim3-uncertain: m 1.28 x, b 0.93 x, roll 14 deg, the z
     disturbance 2.7 m/s^2 against 1.0 m/s^2 of thrust margin. With per-rotor clipping the vehicle
     flips at 2.7 s; with attitude priority it completes."""
-    from adaptquad.kernels.flight import empty_outputs, fly_batch
+    from adaptquad.kernels import kernel
+    empty_outputs, fly_batch = kernel().empty_outputs, kernel().fly_batch
     from adaptquad.simulate import set_design
     from adaptquad.uncertainty import sample_rows
 

@@ -12,18 +12,16 @@ import numpy as np
 import pytest
 
 from adaptquad.errors import ConfigError
-from adaptquad.kernels import layout as K
-from adaptquad.kernels.flight import (
-    allocation,
-    allocation_inverse,
-    derivative,
-    empty_outputs,
-    fly_batch,
-)
+from adaptquad.kernels import kernel
+from adaptquad.kernels import names as K
+from adaptquad.kernels.controllers import adaptive as KA
+from adaptquad.kernels.plant import allocation, allocation_inverse
 from adaptquad.params import Vehicle
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, simulate
 
+derivative, empty_outputs, fly_batch = (kernel().derivative, kernel().empty_outputs,
+                                         kernel().fly_batch)
 VEH = Vehicle()
 A_TRUE = np.array([VEH.m, VEH.Ixx, VEH.Iyy, VEH.Izz])
 # eq. 5 written out independently of the kernel
@@ -35,17 +33,17 @@ W_HOVER = math.sqrt(0.650 * 9.8 / (4 * 3.13e-5))
 
 
 def _deriv(P, y, u_app, jr_omega=0.0, dist=None, a_true=A_TRUE, t=0.0):
-    dy = np.zeros(K.N_Y)
+    dy = np.zeros(KA.N_Y)
     dist = np.zeros(4) if dist is None else np.asarray(dist, dtype=float)
     derivative(P, t, y, dy, np.asarray(a_true, dtype=float), np.asarray(u_app, dtype=float),
-               jr_omega, dist, False, np.zeros(48))
+               jr_omega, dist)
     return dy
 
 
 def _hover_state(P):
-    y = np.zeros(K.N_Y)
+    y = np.zeros(KA.N_Y)
     y[2] = 1.0  # hover at the reference z_d = 1 m
-    y[K.Y_AHAT:K.Y_AHAT + 4] = A_TRUE
+    y[KA.Y_AHAT:KA.Y_AHAT + 4] = A_TRUE
     return y
 
 

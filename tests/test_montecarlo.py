@@ -16,7 +16,8 @@ import pytest
 from adaptquad import montecarlo as mc
 from adaptquad import uncertainty as U
 from adaptquad.errors import ConfigError
-from adaptquad.kernels import layout as K
+from adaptquad.kernels import names as K
+from adaptquad.kernels.controllers import adaptive as KA
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, simulate
 
@@ -119,8 +120,8 @@ def test_draws_move_the_plant_not_the_controller():
     assert np.allclose(P[:, K.P_M], sc.vehicle.m * v["m"])
     assert np.allclose(P[:, K.P_B_PLANT], sc.vehicle.b * v["b"])
     assert np.all(P[:, K.P_PLANT_ALLOC] == 1.0)
-    for off, w in ((K.P_AHAT0, 4), (K.P_NOMINAL, 4), (K.P_B, 1), (K.P_D, 1), (K.P_JR, 1),
-                   (K.P_LAMBDA, 4)):
+    for off, w in ((KA.P_AHAT0, 4), (K.P_NOMINAL, 4), (K.P_B, 1), (K.P_D, 1), (K.P_JR, 1),
+                   (KA.P_LAMBDA, 4)):
         assert np.all(P[:, off:off + w] == base[off:off + w])
     assert np.allclose(np.degrees(P[:, K.P_X0 + 3]), v["roll_deg"])
     assert np.ptp(v["m"]) > 0.4 and v["m"].min() >= 0.7 and v["m"].max() <= 1.3

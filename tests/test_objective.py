@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from adaptquad.kernels import layout as K
+from adaptquad.kernels import names as K
 from adaptquad.objective import ScenarioObjective, tuning_spec
 from adaptquad.pso import pso_minimize
 from adaptquad.scenario import load_scenario

@@ -10,7 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from adaptquad.kernels import layout as K
+from adaptquad.kernels import names as K
 from adaptquad.performance import (
     flight_metrics,
     index_terms,

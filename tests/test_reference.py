@@ -15,11 +15,19 @@ import numpy as np
 import pytest
 from reference_model import simulate_reference
 
-from adaptquad.kernels import layout as K
+from adaptquad.kernels import names as K
+from adaptquad.kernels.controllers import adaptive as KA
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, simulate
 
 TOL = 1e-6
+
+
+def _reference_order(y):
+    """The kernel's state [plant, kappa, a_hat, D_hat] in the reference's order
+    [plant, a_hat, D_hat, kappa]."""
+    return np.concatenate([y[:12], y[KA.Y_AHAT:KA.Y_AHAT + 4], y[KA.Y_DHAT:KA.Y_DHAT + 4],
+                           y[K.Y_KAPPA:K.Y_KAPPA + 8]])
 
 
 def _sim1():
@@ -103,7 +111,7 @@ def test_states_agree(pair):
     }
     loose = {
         "kappa": np.max(np.abs(r.kappa - ref.kappa), axis=0),
-        "final": np.abs(r.summary.final_state[0] - ref.final[:K.N_Y]),
+        "final": np.abs(_reference_order(r.summary.final_state[0]) - ref.final[:28]),
     }
     print(name, {k: float(v.max()) for k, v in {**diffs, **loose}.items()})
     for k, v in {**diffs, **loose}.items():

@@ -38,8 +38,9 @@ import scipy
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from .kernels import layout as K
-from .kernels.flight import empty_outputs, fly_batch
+from .kernels import kernel
+from .kernels import names as K
+from .kernels.controllers import adaptive as KA
 from .scenario import MODELS, Scenario, load_scenario
 from .simulate import build_params, set_gains
 
@@ -70,8 +71,9 @@ def cpu_model() -> str:
 
 def _run_kernel(P: np.ndarray, dt: float, ratio: int, n_steps: int) -> np.ndarray:
     P = np.ascontiguousarray(P, dtype=np.float64)
-    S, R = empty_outputs(P.shape[0], 0)
-    fly_batch(P, float(dt), int(ratio), int(n_steps), 1, S, R)
+    kern = kernel("adaptive")
+    S, R = kern.empty_outputs(P.shape[0], 0)
+    kern.fly_batch(P, float(dt), int(ratio), int(n_steps), 1, S, R)
     return S
 
 
@@ -111,6 +113,16 @@ def _throughput(wall: float, S: np.ndarray, dt: float) -> dict:
 # ------------------------------------------------------------------------------------------------
 # The closed loop in plain numpy (shared by the baseline and the zero-order-hold reference)
 # ------------------------------------------------------------------------------------------------
+_NY = 28  # ClosedLoop's state: plant (12), a_hat (4), D_hat (4), kappa (8)
+
+
+def _state_of(S_row: np.ndarray) -> np.ndarray:
+    """A kernel summary row's final state in ClosedLoop's order."""
+    y = S_row[K.S_Y:]
+    return np.concatenate([y[:12], y[KA.ST.slice("a_hat")], y[KA.ST.slice("d_hat")],
+                           y[K.Y_KAPPA:K.Y_KAPPA + 8]])
+
+
 class ClosedLoop:
     """Plant (eq. 6), adaptive controller (corrected eqs. 14-24), observer (eqs. 45-49) and
     composite control (eq. 54) for one flight, from a scenario and that flight's gains."""
@@ -169,7 +181,7 @@ class ClosedLoop:
 
     # pieces ------------------------------------------------------------------------------
     def y0(self) -> np.ndarray:
-        y = np.zeros(K.N_Y)
+        y = np.zeros(_NY)
         y[:12] = self.x0
         y[12:16] = self.ahat0
         vel = np.array([y[8], y[9], y[10], y[11]])
@@ -272,7 +284,7 @@ class ClosedLoop:
         phi, theta, psi = y[3], y[4], y[5]
         p, q, r = y[9], y[10], y[11]
         cphi, cth = math.cos(phi), math.cos(theta)
-        dy = np.empty(K.N_Y)
+        dy = np.empty(_NY)
         dy[0:3] = y[6:9]
         dy[3:6] = y[9:12]
         if xy_on:
@@ -358,14 +370,13 @@ def zoh_reference(cl: ClosedLoop, duration_s: float, tc: float):
 # the benchmark
 # ------------------------------------------------------------------------------------------------
 def _gains_of(P_row: np.ndarray):
-    return (P_row[K.P_LAMBDA:K.P_LAMBDA + 4], P_row[K.P_GAMMA1:K.P_GAMMA1 + 4],
-            P_row[K.P_KD:K.P_KD + 4], P_row[K.P_GAMMA2:K.P_GAMMA2 + 4])
+    return tuple(P_row[KA.PAR.slice(n)] for n in ("lambda", "gamma1", "k_d", "gamma2"))
 
 
 def bench_bytes(n_flights: int) -> int:
     """Memory of :func:`run_bench` for ``n_flights``: two gain sets (parameter rows, their tiled
     copy and the summaries, kept while the report is built) and the scipy baselines."""
-    return 4 * n_flights * (K.N_P + K.N_S) * 8 + 300_000_000
+    return 4 * n_flights * (KA.N_P + KA.N_S) * 8 + 300_000_000
 
 
 def check_bench_memory(n_flights: int, field: str = "n_flights") -> None:
@@ -424,6 +435,7 @@ def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
     }
 
     # ---- compile time / cache ------------------------------------------------------------
+    fly_batch = kernel("adaptive").fly_batch
     already = len(fly_batch.signatures) > 0
     Psmall = np.tile(P0, (2, 1))
     small_steps = min(n_steps, 100)
@@ -466,7 +478,7 @@ def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
     out["random_box_flight_steps_per_s"] = r["flight_steps_per_s"]
     out["random_box_ns_per_flight_step"] = r["ns_per_flight_step"]
     out["random_box_wall_s"] = wall
-    ahat = S_rand[:, K.S_Y + K.Y_AHAT]
+    ahat = S_rand[:, K.S_Y + KA.Y_AHAT]
     done = codes == K.ST_OK
     out["random_box_completed_wound_up_fraction"] = (
         float(np.mean(np.abs(ahat[done]) > 10.0 * P0[K.P_NOMINAL])) if done.any() else 0.0)
@@ -525,7 +537,7 @@ def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
         bl_wall += time.perf_counter() - t0
         bl_time += duration
         bl_nfev.append(int(nfev))
-        bl_diff.append(float(np.max(np.abs(yb - S_stab[i, K.S_Y:K.S_Y + K.N_Y]))))
+        bl_diff.append(float(np.max(np.abs(yb - _state_of(S_stab[i])))))
         log(f"baseline flight {i}: nfev {nfev}, status {status}")
     out["baseline_flights"] = len(ok_idx)
     out["baseline_wall_s"] = bl_wall
@@ -556,7 +568,7 @@ def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
         t0 = time.perf_counter()
         yr, _ = zoh_reference(cl, ad, tc)
         ref_wall += time.perf_counter() - t0
-        yk = S_ad[j, K.S_Y:K.S_Y + K.N_Y]
+        yk = _state_of(S_ad[j])
         d = np.abs(yk - yr)
         diffs.append(float(np.max(d)))
         per_group["plant"].append(float(np.max(d[:12])))

@@ -210,7 +210,7 @@ def _warn_fallback_cost(result, con: _Console) -> None:
     (3 x the penalty); for a diverged flight the status says it."""
     import math
 
-    from .kernels import layout as K
+    from .kernels import names as K
 
     S = result.summary.raw[0]
     terms = float(S[K.S_SIVCL]) + float(S[K.S_SST]) + float(S[K.S_SLRS])

@@ -37,7 +37,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .fileio import json_digest
-from .kernels import layout as K
+from .kernels import names as K
 from .scenario import GAIN_NAMES, OUTPUTS, Scenario, scenario_to_dict, to_toml
 from .uncertainty import STREAM_STUDY, draw, sample_rows, value_columns
 
@@ -251,7 +251,7 @@ def _decimation(sc: Scenario, points: int = 400) -> int:
 
 def _fly_chunk(task):
     """Worker task: fly samples [start, stop) with one gain set; return (raw, recorded)."""
-    from .simulate import _run, set_design
+    from .simulate import _run, kind_of, set_design
 
     sc, seed, gains, start, stop, recorded, stream = task
     sim = sc.simulation
@@ -261,7 +261,7 @@ def _fly_chunk(task):
         set_design(P, sc, names, np.array([[v for _, v in gains]] * P.shape[0]))
     every = _decimation(sc) if recorded else 1
     n_rec = -(-_n_control(sc) // every) if recorded else 0
-    S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, every)
+    S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, every, kind_of(sc))
     rec = None
     if recorded:
         rec = {"t": R[0, :, K.R_T].copy(), "q": R[:, :, K.R_Y + 2:K.R_Y + 6].copy(),
@@ -411,7 +411,7 @@ def _load_chunk(cdir: Path, key):
                 rec = {k: z[f"rec_{k}"] for k in ("t", "q", "qd")}
     except Exception:  # a corrupt checkpoint is recomputed, never trusted
         return None
-    if S.ndim != 2 or S.shape != (key[2] - key[1], K.N_S):
+    if S.ndim != 2 or S.shape[0] != key[2] - key[1]:  # (the digest keys the width)
         return None
     return S, rec
 

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .kernels import layout as K
+from .kernels import names as K
 from .scenario import Scenario
-from .simulate import build_params, set_gains
+from .simulate import build_params, controller_of, kind_of, set_gains
 
 
 class ScenarioObjective:
@@ -50,18 +50,19 @@ class ScenarioObjective:
         """Kernel parameter rows for the search vectors X (n, dim)."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
         P = np.tile(self.base, (X.shape[0], 1))
-        set_gains(P, self.names, X)
+        set_gains(P, self.names, X, kind=kind_of(self.scenario))
         if self.early_stop and pbest is not None:
             P[:, K.P_STOP_AT] = np.asarray(pbest, dtype=float)
         return P
 
     def evaluate(self, X: np.ndarray, pbest: np.ndarray | None = None):
         """Run the flights; return the kernel's per-flight Summary."""
-        from .kernels.flight import empty_outputs, fly_batch
+        from .kernels import kernel
 
         P = self.rows(X, pbest)
-        S, R = empty_outputs(P.shape[0], 0)
-        fly_batch(P, self.dt, self.ratio, self.n_steps, 1, S, R)
+        kern = kernel(kind_of(self.scenario))
+        S, R = kern.empty_outputs(P.shape[0], 0)
+        kern.fly_batch(P, self.dt, self.ratio, self.n_steps, 1, S, R)
         self.n_evaluations += P.shape[0]
         from .simulate import Summary
 
@@ -124,7 +125,8 @@ def check_tuning_memory(sc: Scenario, workers: int | None = None,
     n_sub = t.subregions ** dim
     chunk = min(t.chunk_size, n_sub)
     rows = chunk * t.particles
-    task = rows * 8 * 2 * (K.N_P + K.N_S)
+    ctrl = controller_of(sc)
+    task = rows * 8 * 2 * (ctrl.N_P + ctrl.N_S)
     hist_one = (t.iterations + 1) * t.particles * (dim + 1) * 8
     chunk_hist = 3 * chunk * hist_one
     parent_hist = 2 * n_sub * hist_one

@@ -5,7 +5,7 @@ it offline from the recorded trajectory of a :class:`~adaptquad.simulate.SimResu
 rules, so the two can be checked against each other (they agree to rounding when every control
 sample is recorded, ``simulation.record_every = 1``), and it collects JSON-serialisable metrics.
 
-Rules (as in the kernel, ``kernels/flight.py``):
+Rules (as in the kernel, ``kernels/index.py``):
 
 * IVCL_i (eqs. 26-28): left Riemann sum over control samples of |w_cmd,i - w_lim| wherever the
   commanded speed lies outside [w_min, w_max], times the control period T_c. The commanded
@@ -26,7 +26,8 @@ import math
 
 import numpy as np
 
-from .kernels import layout as K
+from .kernels import names as K
+from .kernels.controllers import adaptive as KA
 from .scenario import OUTPUTS, PARAMS, Scenario
 
 __all__ = ["settling_time", "ivcl", "lrc", "settling_tolerances", "index_terms",
@@ -214,7 +215,7 @@ def flight_metrics(result, windows: dict[str, tuple[float, float]] | None = None
     index = {"form": sc.cost.form, "j": _f(scenario_index(S[None, :], sc, tc)[0]),
              "tracking_terms": {k: _f(ti[k][0]) for k in ("track", "settle", "limits",
                                                           "energy", "penalty")}}
-    ahat = S[K.S_Y + K.Y_AHAT:K.S_Y + K.Y_AHAT + 4]
+    ahat = S[K.S_Y + KA.Y_AHAT:K.S_Y + KA.Y_AHAT + 4]
     a_true = result.true_params[-1] if len(result.t) else sc.true_params
     observer = None
     if sc.observer.enabled:

@@ -50,7 +50,7 @@ import numpy as np
 
 from .errors import ConfigError, ResultExistsError
 from .fileio import json_digest
-from .kernels import layout as K
+from .kernels import names as K
 from .scenario import Scenario, scenario_to_dict
 from .uncertainty import STREAM_TRAIN, sample_rows
 
@@ -74,8 +74,8 @@ def _fly_rows(task):
     """Worker task: fly kernel rows; return the summaries."""
     from .simulate import _run
 
-    P, dt, ratio, n_steps = task
-    return _run(P, dt, ratio, n_steps, 0, 1)[0]
+    P, dt, ratio, n_steps, kind = task
+    return _run(P, dt, ratio, n_steps, 0, 1, kind)[0]
 
 
 class RobustObjective:
@@ -114,13 +114,13 @@ class RobustObjective:
     def flights(self, X: np.ndarray) -> np.ndarray:
         """Index of every (candidate, training sample): shape (n, K)."""
         from .performance import scenario_index
-        from .simulate import set_design
+        from .simulate import kind_of, set_design
 
         X = np.atleast_2d(np.asarray(X, dtype=float))
         n = X.shape[0]
         P = np.tile(self.base, (n, 1))
         set_design(P, self.sc, self.names, np.repeat(X, self.k, axis=0))
-        tasks = [(P[a:a + ROWS_PER_TASK], self.dt, 1, self.n_steps)
+        tasks = [(P[a:a + ROWS_PER_TASK], self.dt, 1, self.n_steps, kind_of(self.sc))
                  for a in range(0, P.shape[0], ROWS_PER_TASK)]
         out: list[Any] = [None] * len(tasks)
         for i, S in self.executor.map_unordered(_fly_rows, tasks):

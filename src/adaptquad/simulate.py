@@ -15,12 +15,24 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import expm
 
-from .kernels import layout as K
-from .kernels.flight import empty_outputs, fly_batch
-from .scenario import ANTIWINDUP, MODELS, OUTPUTS, PARAMS, Scenario
+from .kernels import controllers, kernel
+from .kernels import names as K
+from .kernels.controllers import adaptive as KA
+from .kernels.observer import MODELS
+from .scenario import ANTIWINDUP, OUTPUTS, PARAMS, Scenario
 
 MAX_RECORD_BYTES = 4e9
-GAIN_OFFSETS = {"lambda": K.P_LAMBDA, "gamma1": K.P_GAMMA1, "k_d": K.P_KD, "gamma2": K.P_GAMMA2}
+
+
+def kind_of(sc: Scenario) -> str:
+    """The scenario's controller kind (``[controller] kind``; "adaptive" by default)."""
+    ctrl = getattr(sc, "controller", None)
+    return "adaptive" if ctrl is None else ctrl.kind
+
+
+def controller_of(sc: Scenario):
+    """The kernel module of the scenario's controller (its layout, gains, ``fill``)."""
+    return controllers.module(kind_of(sc))
 
 
 @np.errstate(all="ignore")  # overflows are checked below or become the kernel's statuses
@@ -29,7 +41,8 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     from .errors import ConfigError
 
     dt = sc.simulation.dt_s if dt is None else dt
-    P = np.zeros(K.N_P)
+    ctrl = controller_of(sc)
+    P = np.zeros(ctrl.N_P)
     v = sc.vehicle
     a0 = sc.true_params
     P[K.P_M], P[K.P_IXX], P[K.P_IYY], P[K.P_IZZ] = a0
@@ -45,17 +58,7 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_WMIN], P[K.P_WMAX] = v.w_min, v.w_max
     P[K.P_X0:K.P_X0 + 12] = sc.initial.state()
     ahat0 = sc.initial_estimates
-    P[K.P_AHAT0:K.P_AHAT0 + 4] = ahat0
-    P[K.P_DHAT0:K.P_DHAT0 + 4] = 0.0
-    g = sc.gains
-    P[K.P_LAMBDA:K.P_LAMBDA + 4] = g.lambda_
-    P[K.P_GAMMA1:K.P_GAMMA1 + 4] = g.gamma1
-    P[K.P_KD:K.P_KD + 4] = g.k_d
-    P[K.P_GAMMA2:K.P_GAMMA2 + 4] = g.gamma2
-    P[K.P_ADAPT_ON] = 1.0 if sc.adaptation.enabled else 0.0
-    P[K.P_AW_MODE] = ANTIWINDUP[sc.adaptation.antiwindup]
-    P[K.P_PROJ_LO:K.P_PROJ_LO + 4] = sc.adaptation.projection_lo * ahat0
-    P[K.P_PROJ_HI:K.P_PROJ_HI + 4] = sc.adaptation.projection_hi * ahat0
+    ctrl.fill(P, sc)
     off, amp = sc.reference.si()
     P[K.P_REF_OFF:K.P_REF_OFF + 4] = off
     P[K.P_REF_AMP:K.P_REF_AMP + 4] = amp
@@ -77,7 +80,6 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_C:K.P_C + 32] = C.ravel()
     P[K.P_CPHIH:K.P_CPHIH + 32] = (C @ phih).ravel()
     P[K.P_CPHI:K.P_CPHI + 32] = (C @ phi).ravel()
-    P[K.P_A:K.P_A + 64] = A.ravel()
     obs = sc.observer
     P[K.P_OBS_ON] = 1.0 if obs.enabled else 0.0
     P[K.P_OBS_COMP] = 1.0 if obs.compensate else 0.0
@@ -107,7 +109,6 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_MAX_ANGLE] = math.radians(lim.max_angle_deg)
     P[K.P_MAX_SPEED] = lim.max_speed_m_s
     P[K.P_MAX_RATE] = lim.max_rate_rad_s
-    P[K.P_MAX_EST] = lim.max_estimate_factor
     P[K.P_STOP_AT] = np.inf
     P[K.P_PENALTY] = sc.tuning.divergence_penalty
     P[K.P_XY_ON] = 1.0
@@ -154,10 +155,15 @@ def set_design(P: np.ndarray, sc: Scenario, names, values) -> None:
     values = np.atleast_2d(np.asarray(values, dtype=float))
     gains = [j for j, n in enumerate(names) if n not in DESIGN_PARAMETERS]
     if gains:
-        set_gains(P, [names[j] for j in gains], values[:, gains])
+        set_gains(P, [names[j] for j in gains], values[:, gains], kind=kind_of(sc))
     for j, name in enumerate(names):
         if name == "adaptation.antiwindup":
-            P[:, K.P_AW_MODE] = [ANTIWINDUP[design_choice(name, v)] for v in values[:, j]]
+            if kind_of(sc) != "adaptive":
+                from .errors import ConfigError
+
+                raise ConfigError("tuning.parameters", name, "adaptation.antiwindup is a "
+                                  "design parameter of the adaptive controller only")
+            P[:, KA.P_AW_MODE] = [KA.ANTIWINDUP[design_choice(name, v)] for v in values[:, j]]
         elif name == "observer.model":
             P[:, K.P_OBS_MODEL] = [MODELS[design_choice(name, v)] for v in values[:, j]]
         elif name == "rotors.priority":
@@ -184,21 +190,25 @@ def _write_observer(P, rows, Lv, A, C) -> None:
     P[rows, K.P_CLV:K.P_CLV + 16] = (C @ Lv).ravel()
 
 
-def set_gains(P: np.ndarray, names, values) -> None:
-    """Write gains into parameter rows in place.
+def set_gains(P: np.ndarray, names, values, kind: str = "adaptive") -> None:
+    """Write gains of controller ``kind`` into parameter rows in place.
 
-    ``names`` like ``"lambda"`` (all four channels) or ``"gamma1.phi"`` (one channel);
-    ``values`` of shape (n_rows, len(names)).
+    ``names`` like ``"lambda"`` (all four channels) or ``"gamma1.phi"`` (one channel), from the
+    controller's ``GAINS``; ``values`` of shape (n_rows, len(names)).
     """
     P = np.atleast_2d(P)
     values = np.atleast_2d(values)
+    ctrl = controllers.module(kind)
     for j, name in enumerate(names):
         base, _, out = name.partition(".")
-        o = GAIN_OFFSETS[base]
+        o = ctrl.GAINS[base]
         if out:
             P[:, o + OUTPUTS.index(out)] = values[:, j]
         else:
             P[:, o:o + 4] = values[:, j:j + 1]
+    derive = getattr(ctrl, "derive", None)
+    if derive is not None and len(names):
+        derive(P)
 
 
 @dataclass
@@ -225,7 +235,7 @@ class Summary:
 
     @property
     def final_state(self) -> np.ndarray:
-        return self.raw[:, K.S_Y:K.S_Y + K.N_Y]
+        return self.raw[:, K.S_Y:]  # the state ends the row
 
     @property
     def cost(self) -> np.ndarray:
@@ -298,10 +308,11 @@ class SimResult:
 
 
 def _run(P: np.ndarray, sim_dt: float, ratio: int, n_steps: int, n_rec: int,
-         record_every: int):
+         record_every: int, kind: str = "adaptive"):
     P = np.ascontiguousarray(np.atleast_2d(P), dtype=np.float64)
-    S, R = empty_outputs(P.shape[0], n_rec)
-    fly_batch(P, float(sim_dt), int(ratio), int(n_steps), int(record_every), S, R)
+    kern = kernel(kind)
+    S, R = kern.empty_outputs(P.shape[0], n_rec)
+    kern.fly_batch(P, float(sim_dt), int(ratio), int(n_steps), int(record_every), S, R)
     return S, R
 
 
@@ -314,7 +325,7 @@ def n_records(sc: Scenario) -> int:
 
 # bytes per recorded sample: the kernel's record and the SimResult's copies (2 x N_R doubles);
 # writing adds the CSV table and its columns (2 x 55) and the figures' working arrays (~32)
-_FLIGHT_BYTES = 8 * 2 * K.N_R
+_FLIGHT_BYTES = 8 * 2 * KA.N_R  # (every controller's record is about as wide)
 _WRITE_BYTES = 8 * (2 * 55 + 32)
 
 
@@ -340,11 +351,12 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
     """
     sim = sc.simulation
     n_rec = n_records(sc)
-    if n_rec * K.N_R * 8 > MAX_RECORD_BYTES:
+    rec_bytes = n_rec * controller_of(sc).N_R * 8
+    if rec_bytes > MAX_RECORD_BYTES:
         from .errors import ConfigError
 
         raise ConfigError("simulation.record_every", sim.record_every,
-                          f"the record would take {n_rec * K.N_R * 8 / 1e9:.1f} GB; raise "
+                          f"the record would take {rec_bytes / 1e9:.1f} GB; raise "
                           f"record_every so that it stays below {MAX_RECORD_BYTES / 1e9:.0f} GB")
     check_flight_memory(sc, writing=False)
     with np.errstate(all="ignore"):
@@ -355,12 +367,14 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
         else:
             P = build_params(sc)
         if gains:
-            set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float))
-    S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every)
+            set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float),
+                      kind=kind_of(sc))
+    ctrl = controller_of(sc)
+    S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every, kind_of(sc))
     r = R[0]
     n = int(np.sum(np.isfinite(r[:, K.R_T])))
     r = r[:n]
-    y = r[:, K.R_Y:K.R_Y + K.N_Y]
+    y = r[:, K.R_Y:K.R_Y + ctrl.N_Y]
 
     def ch(o, w=4):
         return r[:, o:o + w]
@@ -369,8 +383,6 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
         scenario=sc,
         t=r[:, K.R_T].copy(),
         states=y[:, :12].copy(),
-        estimates=y[:, K.Y_AHAT:K.Y_AHAT + 4].copy(),
-        dhat_bias=y[:, K.Y_DHAT:K.Y_DHAT + 4].copy(),
         kappa=y[:, K.Y_KAPPA:K.Y_KAPPA + 8].copy(),
         chi=ch(K.R_CHI, 8).copy(),
         reference=ch(K.R_QD).copy(),
@@ -382,8 +394,7 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
         disturbance=ch(K.R_DIST).copy(),
         disturbance_estimate=ch(K.R_DHAT).copy(),
         true_params=ch(K.R_A_TRUE).copy(),
-        s=ch(K.R_S).copy(),
-        lyapunov=r[:, K.R_V].copy(),
+        **ctrl.results(y, r),
         saturated=r[:, K.R_SAT] > 0.5,
         summary=Summary(S, sim.duration_s),
         control_period_s=sim.control_period_s,
@@ -401,7 +412,7 @@ def simulate_batch(P: np.ndarray, sc: Scenario, dt: float | None = None,
     tc = sim.control_period_s if control_period is None else control_period
     ratio = int(round(tc / dt))
     n_steps = int(round(sim.duration_s / dt))
-    S, _ = _run(P, dt, ratio, n_steps, 0, 1)
+    S, _ = _run(P, dt, ratio, n_steps, 0, 1, kind_of(sc))
     return Summary(S, sim.duration_s)
 
 

@@ -344,7 +344,7 @@ def apply_draws(P: np.ndarray, sc, values: dict[str, np.ndarray]) -> None:
     The controller's and the observer's parameters (a_hat(0), the nominal model, the
     allocation inverse's b, d, Jr) are left as built: only the plant and the initial state move.
     """
-    from .kernels import layout as K
+    from .kernels import names as K
 
     v = sc.vehicle
     for name, off in (("m", K.P_M), ("Ixx", K.P_IXX), ("Iyy", K.P_IYY), ("Izz", K.P_IZZ)):

@@ -1,120 +1,228 @@
-"""Memory layout of the compiled kernel: per-flight parameter rows, summary rows, record channels.
+"""Memory layout of the compiled kernel, derived from what each part declares.
 
-Each flight of a batch is one row of a float64 parameter matrix ``P`` (offsets ``P_*``); the kernel
-writes one summary row (offsets ``S_*``) and, when recording, one row per recorded sample
-(channel offsets ``R_*``). Offsets are plain module-level ints, so numba treats them as compile-time
-constants. Symbols follow the paper: q = [z, phi, theta, psi], a = [m, Ixx, Iyy, Izz].
+Every part of the closed loop (the plant, the reference, the disturbance, the observer, the index
+and each controller) declares its own fields once, as ``(name, width, unit, meaning)``:
+
+- ``params``: its rows of the per-flight parameter matrix ``P`` (one row per flight, built by
+  :mod:`adaptquad.simulate` from the scenario);
+- ``states``: its continuous states, integrated by RK4 with the plant;
+- ``scratch``: per-flight working values the kernel keeps between calls (held inputs, running
+  integrals of the index);
+- ``summary`` / ``record``: its columns of the summary row and of the recorded samples.
+
+This module turns the declarations into integer offsets. The offsets are module-level ints of the
+part's module, so numba compiles them as constants; nowhere else is an offset computed.
+
+Flights run in blocks of ``W`` lanes, one flat float64 buffer ``B[row * W + lane]`` per block
+(structure of arrays: SIMD across flights). Its rows, in order:
+
+    [Y | YT | DY | ACC | common scratch | controller scratch | P (common, then controller)]
+
+``Y`` is the RK4 state, ``YT`` a stage's input, ``DY`` a stage's derivative and ``ACC`` the sum
+k1 + 2 k2 + 2 k3, each ``MAX_Y`` rows: the plant's 12 states and the observer's 8 first (the same
+rows for every controller), then the controller's. The parameters come last because their number
+depends on the controller; everything before them has the same row for every controller. The
+rows of the controller scratch and of P are known once the common parts are declared (``seal``);
+only the njit accessors below read them, at compile time.
+Summary rows and record rows end with the whole state ``Y`` (then the controller's own columns).
+
+A controller declares its fields with :func:`controller_layout`; see
+:mod:`adaptquad.kernels.controllers` for the whole extension route.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numba
+
+W = 8  # lanes per block (one zmm of float64; 4 and 16 measured slower)
 MAX_SCHEDULE = 8  # parameter steps per flight (Sim 1 uses 3)
-
-# RK4 state vector (the continuous states of plant, controller and observer) -------------------
-Y_POS = 0  # x, y, z [m]
-Y_ANG = 3  # phi, theta, psi [rad]
-Y_VEL = 6  # x_dot, y_dot, z_dot [m/s]
-Y_RATE = 9  # phi_dot, theta_dot, psi_dot [rad/s]
-Y_AHAT = 12  # a_hat = [m, Ixx, Iyy, Izz] estimates (eq. 23)
-Y_DHAT = 16  # D_hat, constant-bias estimate (eq. 24)
-Y_KAPPA = 20  # observer auxiliary state kappa (eq. 47)
-N_Y = 28
-# The exosystem state chi (eq. 43) is propagated exactly (matrix exponential), beside the RK4 state.
-N_CHI = 8
+MAX_CTRL_STATES = 16  # continuous states a controller may declare
+MAX_CTRL_SCRATCH = 16  # scratch rows a controller may declare
 
 
-class _Counter:
-    def __init__(self) -> None:
-        self.n = 0
+@dataclass(frozen=True)
+class Field:
+    """One declared field: ``width`` consecutive float64 values."""
 
-    def take(self, k: int = 1) -> int:
-        i = self.n
-        self.n += k
-        return i
+    name: str
+    width: int
+    unit: str
+    doc: str
 
 
-_p = _Counter()
-# true plant parameters at t = 0 and known constants
-P_M = _p.take()
-P_IXX = _p.take()
-P_IYY = _p.take()
-P_IZZ = _p.take()
-P_JR = _p.take()
-P_L = _p.take()
-P_B = _p.take()
-P_D = _p.take()
-P_G = _p.take()
-# parameter schedule: at t >= time_j the true a becomes factor_j * a(0)
-P_NSCHED = _p.take()
-P_SCHED_T = _p.take(MAX_SCHEDULE)
-P_SCHED_F = _p.take(4 * MAX_SCHEDULE)
-# rotors
-P_LIMITS_ON = _p.take()
-P_WMIN = _p.take()
-P_WMAX = _p.take()
-# initial state (12) and initial estimates
-P_X0 = _p.take(12)
-P_AHAT0 = _p.take(4)
-P_DHAT0 = _p.take(4)
-# gains (diagonals)
-P_LAMBDA = _p.take(4)
-P_GAMMA1 = _p.take(4)
-P_KD = _p.take(4)
-P_GAMMA2 = _p.take(4)
-P_ADAPT_ON = _p.take()  # 0: a_hat, D_hat held at their initial values (PD + gravity compensation)
-# anti-windup: 0 none, 1 freeze while saturated, 2 projection, 3 both
-P_AW_MODE = _p.take()
-P_PROJ_LO = _p.take(4)
-P_PROJ_HI = _p.take(4)
-# reference per output: q_d = offset + amplitude * sin(omega t + phase)
-P_REF_OFF = _p.take(4)
-P_REF_AMP = _p.take(4)
-P_REF_OMEGA = _p.take(4)
-P_REF_PHASE = _p.take(4)
-# disturbance d = window(t) C chi(t), chi(t) = expm(A t) chi0 (eqs. 43-44)
-P_DIST_ON = _p.take()
-P_DIST_TON = _p.take()
-P_DIST_TOFF = _p.take()
-P_CHI0 = _p.take(8)
-P_PHI = _p.take(64)  # expm(A dt), row-major
-P_C = _p.take(32)  # C, row-major 4x8
-P_CPHIH = _p.take(32)  # C expm(A dt/2)
-P_CPHI = _p.take(32)  # C expm(A dt)
-P_A = _p.take(64)  # A, row-major (observer)
-P_OBS_BLOCK = _p.take()  # 1: A, C, Lv block-diagonal (2x2 per channel): sparse fast path
-# observer: zeta(x) = Lv v with v = [z_dot, phi_dot, theta_dot, psi_dot]; L = dzeta/dx
-P_OBS_ON = _p.take()
-P_OBS_COMP = _p.take()  # 1: composite control u_c = u + gamma d_hat (eq. 54)
-P_OBS_MODEL = _p.take()  # 0 nominal, 1 live estimate, 2 true
-P_GAMMA_MODEL = _p.take()  # parameters in gamma (eq. 52): 0 nominal, 1 live estimate, 2 true
-P_NOMINAL = _p.take(4)  # nominal [m, Ixx, Iyy, Izz]
-P_NOMINAL_INV = _p.take(4)  # their inverses
-P_LV = _p.take(32)  # 8x4, row-major
-P_AMLC = _p.take(64)  # A - Lv C (8x8), precomputed
-P_ALV = _p.take(32)  # A Lv (8x4), precomputed
-P_CLV = _p.take(16)  # C Lv (4x4), precomputed
-# cost (eqs. 26-31): weights, settling tolerances, normalisation
-P_WA = _p.take(4)
-P_WB = _p.take(4)
-P_WC = _p.take(4)
-P_SETTLE_TOL = _p.take(4)
-P_NORM = _p.take(3)  # divide SIVCL, SST, SLRS by these (1 = paper's J)
-# divergence and early termination
-P_MAX_ANGLE = _p.take()
-P_MAX_SPEED = _p.take()
-P_MAX_RATE = _p.take()
-P_MAX_EST = _p.take()  # |a_hat_i| > MAX_EST * nominal_i counts as wind-up divergence
-P_STOP_AT = _p.take()  # stop when the cost's lower bound reaches this (inf: never)
-P_PENALTY = _p.take()  # divergence penalty added to J
-P_XY_ON = _p.take()  # integrate x, y (they feed back into nothing; off in tuning)
-# the true plant's rotor constants (an uncertainty draw); P_B, P_D, P_JR above are the values the
-# controller and the observer know. Equal unless the scenario's [uncertainty] draws b, d or Jr.
-P_B_PLANT = _p.take()
-P_D_PLANT = _p.take()
-P_JR_PLANT = _p.take()
-P_PLANT_ALLOC = _p.take()  # 1: b or d of the plant differ from the controller's (apply eq. 5)
-P_PRIORITY = _p.take()  # 1: attitude-priority desaturation of the rotor commands (limits on)
-N_P = _p.n
+class Fields:
+    """Offsets of a run of declared fields, from ``start``: ``fields["m"]`` is the first index."""
+
+    def __init__(self, part: str, start: int, decl) -> None:
+        self.part = part
+        self.start = start
+        self.fields: dict[str, Field] = {}
+        self._at: dict[str, int] = {}
+        n = start
+        for item in decl:
+            f = Field(*item)
+            if f.name in self.fields:
+                raise ValueError(f"{part}: field {f.name!r} declared twice")
+            if f.width < 1:
+                raise ValueError(f"{part}: field {f.name!r} has width {f.width}")
+            self.fields[f.name] = f
+            self._at[f.name] = n
+            n += f.width
+        self.stop = n
+
+    def __getitem__(self, name: str) -> int:
+        return self._at[name]
+
+    @property
+    def size(self) -> int:
+        return self.stop - self.start
+
+    def slice(self, name: str) -> slice:
+        """Column slice of a field (``P[:, fields.slice("lambda")]``)."""
+        a = self._at[name]
+        return slice(a, a + self.fields[name].width)
+
+    def describe(self) -> list[tuple[str, int, int, str, str]]:
+        """(name, offset, width, unit, meaning) of every field, in order."""
+        return [(f.name, self._at[f.name], f.width, f.unit, f.doc) for f in self.fields.values()]
+
+
+class _Region:
+    """A run of rows that parts claim in import order (the package imports them in a fixed
+    order: plant, reference, disturbance, observer, index)."""
+
+    def __init__(self, name: str, start: int = 0) -> None:
+        self.name = name
+        self.n = start
+        self.sealed = False
+        self.parts: list[Fields] = []
+
+    def claim(self, part: str, decl) -> Fields:
+        if self.sealed:
+            raise RuntimeError(f"{self.name} is sealed: {part} must be declared before it")
+        f = Fields(part, self.n, decl)
+        self.n = f.stop
+        self.parts.append(f)
+        return f
+
+
+MAX_Y = 20 + MAX_CTRL_STATES  # plant (12) + observer (8) + a controller's
+Y = 0
+YT = MAX_Y
+DY = 2 * MAX_Y
+ACC = 3 * MAX_Y
+
+# common regions: parameter columns, scratch rows, RK4 states, summary and record columns
+_PARAMS = _Region("common parameters")
+_SCRATCH = _Region("common scratch", 4 * MAX_Y)
+_STATES = _Region("common states")
+_SUMMARY = _Region("common summary")
+_RECORD = _Region("common record")
+
+
+R_T = _RECORD.claim("time", [("t", 1, "s", "time of the control sample")])["t"]
+
+
+def part_layout(part: str, *, params=(), states=(), scratch=(), summary=(), record=()):
+    """Declare a common part's fields; returns (params, states, scratch, summary, record)."""
+    return (_PARAMS.claim(part, params), _STATES.claim(part, states),
+            _SCRATCH.claim(part, scratch), _SUMMARY.claim(part, summary),
+            _RECORD.claim(part, record))
+
+
+def seal() -> None:
+    """Fix the common layout (called once every common part is imported)."""
+    global N_P_COMMON, N_Y_COMMON, N_S_COMMON, N_R_COMMON, CSCR, P0, S_Y, R_Y
+    if _PARAMS.sealed:
+        return
+    for r in (_PARAMS, _SCRATCH, _STATES, _SUMMARY, _RECORD):
+        r.sealed = True
+    if _STATES.n != 20:
+        raise RuntimeError(f"common states: {_STATES.n}, the layout reserves 20")
+    N_P_COMMON = _PARAMS.n
+    N_Y_COMMON = _STATES.n
+    N_S_COMMON = _SUMMARY.n
+    N_R_COMMON = _RECORD.n
+    CSCR = _SCRATCH.n
+    P0 = CSCR + MAX_CTRL_SCRATCH
+    S_Y = N_S_COMMON  # summary and record rows end with the whole state (then a controller's)
+    R_Y = N_R_COMMON
+
+
+# set by seal() (adaptquad.kernels calls it once the common parts are imported)
+N_P_COMMON = N_Y_COMMON = N_S_COMMON = N_R_COMMON = CSCR = P0 = S_Y = R_Y = -1
+
+
+@dataclass(frozen=True)
+class ControllerLayout:
+    """A controller's fields on top of the common layout (one kind per kernel call)."""
+
+    name: str
+    params: Fields  # columns of P (from N_P_COMMON)
+    states: Fields  # state indices (from N_Y_COMMON)
+    scratch: Fields  # rows (from CSCR)
+    record: Fields  # record columns after the whole state
+    N_P: int
+    N_Y: int
+    N_S: int
+    N_R: int
+    N_ROWS: int  # rows of a block buffer
+    S_Y: int  # first summary column of the state
+    R_Y: int  # first record column of the state
+
+
+def controller_layout(name: str, *, params=(), states=(), scratch=(), record=()):
+    """Declare a controller's fields; offsets follow the sealed common layout."""
+    if N_P_COMMON < 0:
+        raise RuntimeError("the common layout is not sealed: import adaptquad.kernels first")
+    p = Fields(name, N_P_COMMON, params)
+    s = Fields(name, N_Y_COMMON, states)
+    c = Fields(name, CSCR, scratch)
+    if s.stop > MAX_Y:
+        raise ValueError(f"controller {name!r}: {s.size} states, at most {MAX_CTRL_STATES}")
+    if c.size > MAX_CTRL_SCRATCH:
+        raise ValueError(f"controller {name!r}: {c.size} scratch rows, at most "
+                         f"{MAX_CTRL_SCRATCH}")
+    n_y = s.stop
+    r = Fields(name, N_R_COMMON + n_y, record)
+    return ControllerLayout(name=name, params=p, states=s, scratch=c, record=r, N_P=p.stop,
+                            N_Y=n_y, N_S=N_S_COMMON + n_y, N_R=r.stop, N_ROWS=P0 + p.stop,
+                            S_Y=N_S_COMMON, R_Y=N_R_COMMON)
+
+
+def fingerprint(ctrl: ControllerLayout) -> tuple:
+    """Every offset of the common parts and of controller ``ctrl`` (keys the compiled driver)."""
+    regions = (_PARAMS, _SCRATCH, _STATES, _SUMMARY, _RECORD)
+    common = tuple((f.part, *d) for r in regions for f in r.parts for d in f.describe())
+    own = tuple(d for f in (ctrl.params, ctrl.states, ctrl.scratch, ctrl.record)
+                for d in f.describe())
+    return (W, MAX_Y, CSCR, P0, common, own)
+
+
+# ------------------------------------------------------------------------------------------------
+# The only row arithmetic: a value of lane ``ln`` in row ``row`` of a block buffer
+# ------------------------------------------------------------------------------------------------
+_INL = {"cache": True, "fastmath": False, "error_model": "numpy", "inline": "always"}
+
+
+@numba.njit(**_INL)
+def par(B, col, ln):
+    """Parameter column ``col`` (a P offset) of lane ``ln``."""
+    return B[(P0 + col) * W + ln]
+
+
+@numba.njit(**_INL)
+def get(B, row, ln):
+    """Row ``row`` (a scratch row, or a state row ``Y + i`` / ``YT + i``...) of lane ``ln``."""
+    return B[row * W + ln]
+
+
+@numba.njit(**_INL)
+def put(B, row, ln, v):
+    B[row * W + ln] = v
+
 
 # status codes -----------------------------------------------------------------------------
 ST_OK = 0
@@ -143,44 +251,9 @@ STATUS_REASONS = {
     ST_STOPPED: "stopped early: the cost's lower bound passed the threshold",
 }
 
-# summary row --------------------------------------------------------------------------------
-_s = _Counter()
-S_STATUS = _s.take()
-S_T_END = _s.take()  # time of the end (or of divergence / early stop) [s]
-S_Y = _s.take(N_Y)  # final RK4 state
-S_CHI = _s.take(N_CHI)  # final exosystem state
-S_IVCL = _s.take(4)  # integral of |w_cmd - w_lim| over violations [rad/s * s] (eq. 26)
-S_LRC = _s.take(4)  # integral of w_cmd^2 [rad^2/s] (eq. 30, Table 2 "LRC")
-S_INTW = _s.take(4)  # integral of |w_cmd| [rad]
-S_LAST_EXC = _s.take(4)  # last sample time with |e_i| > tol_i (-1: never) [s]
-S_SSE = _s.take(4)  # integral of e_i^2 [unit^2 s]
-S_MAXABS = _s.take(4)  # max |e_i|
-S_FINAL_ERR = _s.take(4)  # e_i at the last control sample
-S_WMAX_CMD = _s.take()
-S_WMIN_CMD = _s.take()
-S_T_SAT = _s.take()  # time with at least one rotor command outside the limits [s]
-S_SIVCL = _s.take()
-S_SST = _s.take()
-S_SLRS = _s.take()
-S_J = _s.take()
-S_N_SAMPLES = _s.take()  # control samples taken
-N_S = _s.n
 
-# recorded channels (one row per recorded control sample) -------------------------------------
-_r = _Counter()
-R_T = _r.take()
-R_Y = _r.take(N_Y)
-R_CHI = _r.take(N_CHI)
-R_QD = _r.take(4)
-R_QD_DOT = _r.take(4)
-R_W_CMD = _r.take(4)
-R_W_APP = _r.take(4)
-R_U_CMD = _r.take(4)  # [u1 (N), u2, u3, u4 (N m)] commanded
-R_U_APP = _r.take(4)  # applied (after rotor limits)
-R_DIST = _r.take(4)  # true disturbance d (accelerations)
-R_DHAT = _r.take(4)  # observer estimate d_hat
-R_A_TRUE = _r.take(4)  # true [m, Ixx, Iyy, Izz]
-R_S = _r.take(4)  # s = e_dot + Lambda e
-R_V = _r.take()  # Lyapunov function of eq. 13
-R_SAT = _r.take()  # 1 when a rotor command was outside the limits
-N_R = _r.n
+@numba.njit(**_INL)
+def load_params(B, ln, p, n):
+    """Parameter row ``p`` (n values) into lane ``ln`` of a block buffer."""
+    for j in range(n):
+        B[(P0 + j) * W + ln] = p[j]

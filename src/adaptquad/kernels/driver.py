@@ -1,0 +1,362 @@
+"""The driver: fixed-step RK4 with the controller sampled every ``ratio`` steps and held
+(zero-order hold), over blocks of ``W`` flights (lanes), in parallel over blocks.
+
+This file is a template: :func:`adaptquad.kernels.kernel` writes one copy per controller with the
+marked import below naming that controller's module, so that each controller gets its own
+compiled driver (no flight pays for controllers it does not run) and numba's cache of each copy
+is keyed by the sources of every part (the copy's name carries their hash). Do not import it
+directly.
+
+Per step: the schedule and the disturbance at t, t + dt/2, t + dt (parts ``plant``,
+``disturbance``); at a control sample: the reference, the controller's command, the observer's
+estimate and the composite control, the rotor commands and limits, the index's terms; then the
+four RK4 stages, each the derivative of the plant, the controller's states and the observer;
+then the controller's post-step (projection), the exosystem's exact step and the divergence check.
+Every per-step computation is a loop over the W lanes that calls a part's ``inline="always"``
+function of one lane; with compile-time row offsets and one base pointer LLVM vectorises the lane
+loops. libm sin / cos do not vectorise: they run in separate lane loops (``_trig_lanes``).
+
+Strict IEEE arithmetic (no fastmath): with fastmath, LLVM's FMA contraction depends on where code
+is inlined, and the same flight differed in its last bits between a process that compiled the
+kernel and one that loaded it from the cache.
+
+A lane that finishes (diverged, stopped) is summarised at once, at the step where it ended; it is
+then excluded from records and summaries and (on divergence) reset to its initial state so that it
+keeps computing finite numbers until the whole block has finished.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+import adaptquad.kernels.controllers.adaptive as C  # @controller
+from adaptquad.kernels import disturbance, index, observer, plant, reference
+from adaptquad.kernels.layout import (
+    ACC,
+    DY,
+    R_T,
+    ST_OK,
+    ST_STOPPED,
+    YT,
+    W,
+    Y,
+    get,
+    load_params,
+    par,
+    put,
+)
+
+N_P = C.N_P
+N_Y = C.N_Y
+N_S = C.N_S
+N_R = C.N_R
+N_ROWS = C.N_ROWS
+S_Y = C.LAYOUT.S_Y
+R_Y = C.LAYOUT.R_Y
+
+_JIT = {"cache": True, "fastmath": False, "error_model": "numpy"}
+_INL = {**_JIT, "inline": "always"}
+
+
+# ------------------------------------------------------------------------------------------------
+# One lane: the parts in order
+# ------------------------------------------------------------------------------------------------
+@njit(**_INL)
+def _deriv_lane(B, ln, dense, m1_used):
+    """One RK4 stage's derivative of lane ln: plant, controller states, observer."""
+    d0, d1, d2, d3 = disturbance.current(B, ln)
+    plant.deriv(B, ln, d0, d1, d2, d3)
+    qd, qd1, qd2 = reference.desired(B, ln)
+    C.deriv(B, ln, qd, qd1, qd2)
+    observer.deriv(B, ln, C.estimate(B, ln, YT), dense, m1_used)
+
+
+@njit(**_INL)
+def _ctrl_lane(B, ln, t, tc, dense):
+    """A control sample of lane ln: command, composite control, rotors, index terms."""
+    qd, qd1, qd2 = reference.desired(B, ln)
+    v = C.command(B, ln, qd, qd1, qd2)
+    dh = observer.estimate(B, ln, dense)
+    v0, v1, v2, v3 = observer.composite(B, ln, v, dh, C.estimate(B, ln, Y))
+    w2, wc, sat = plant.actuate(B, ln, v0, v1, v2, v3)
+    C.after_sample(B, ln, sat)
+    index.sample(B, ln, t, tc, w2, wc, sat, qd)
+    reference.hold(B, ln, qd, qd1)
+
+
+@njit(**_INL)
+def _after_step_lane(B, ln, dense):
+    C.after_step(B, ln)
+    disturbance.advance(B, ln, dense)
+    index.status(B, ln, C.status(B, ln), N_Y)
+
+
+@njit(**_INL)
+def _reset(B, ln):
+    """Initial state of every part (also the reset of a finished lane)."""
+    plant.reset(B, ln)
+    C.reset(B, ln)
+    observer.reset(B, ln)
+    disturbance.init(B, ln)
+    for i in range(N_Y):
+        put(B, YT + i, ln, get(B, Y + i, ln))
+    index.clear_status(B, ln)
+
+
+@njit(**_JIT)
+def _init_lane(B, ln):
+    plant.init(B, ln)
+    C.init(B, ln)
+    observer.init(B, ln)
+    disturbance.init(B, ln)
+    index.init(B, ln)
+    for i in range(N_Y):
+        put(B, YT + i, ln, get(B, Y + i, ln))
+
+
+# ------------------------------------------------------------------------------------------------
+# Lane loops (one call per step / stage)
+# ------------------------------------------------------------------------------------------------
+@njit(**_JIT)
+def _trig_lanes(B, ts, do_xy, do_ref):
+    for ln in range(W):
+        plant.trig(B, ln, do_xy)
+    if do_ref:
+        for ln in range(W):
+            reference.trig(B, ln, ts)
+
+
+@njit(**_JIT)
+def _deriv_lanes(B, dense, m1_used):
+    for ln in range(W):
+        _deriv_lane(B, ln, dense, m1_used)
+
+
+@njit(**_JIT)
+def _ctrl_lanes(B, t, tc, dense):
+    for ln in range(W):
+        _ctrl_lane(B, ln, t, tc, dense)
+
+
+@njit(**_JIT)
+def _prepare_lanes(B, t, dense):
+    for ln in range(W):
+        plant.prepare(B, ln)
+        disturbance.prepare(B, ln, t, dense)
+
+
+@njit(**_JIT)
+def _stage_d(B, which):
+    for ln in range(W):
+        disturbance.stage(B, ln, which)
+
+
+@njit(**_JIT)
+def _stage_lanes(B, h, first):
+    """After a stage: acc (+)= c k; yt = y + h k."""
+    if first:
+        for i in range(N_Y):
+            for ln in range(W):
+                kk = get(B, DY + i, ln)
+                put(B, ACC + i, ln, kk)
+                put(B, YT + i, ln, get(B, Y + i, ln) + h * kk)
+    else:
+        for i in range(N_Y):
+            for ln in range(W):
+                kk = get(B, DY + i, ln)
+                put(B, ACC + i, ln, get(B, ACC + i, ln) + 2.0 * kk)
+                put(B, YT + i, ln, get(B, Y + i, ln) + h * kk)
+
+
+@njit(**_JIT)
+def _combine_lanes(B, h6, dense):
+    """y = y + h6 (k1 + 2 k2 + 2 k3 + k4), the parts' post-step, yt = y."""
+    for i in range(N_Y):
+        for ln in range(W):
+            put(B, Y + i, ln, get(B, Y + i, ln) + h6 * (get(B, ACC + i, ln) + get(B, DY + i, ln)))
+    for ln in range(W):
+        _after_step_lane(B, ln, dense)
+    for i in range(N_Y):
+        for ln in range(W):
+            put(B, YT + i, ln, get(B, Y + i, ln))
+
+
+# ------------------------------------------------------------------------------------------------
+# Per-lane bookkeeping: record, summary
+# ------------------------------------------------------------------------------------------------
+@njit(**_JIT)
+def _record(B, ln, t, row):
+    """One record row of lane ln."""
+    row[R_T] = t
+    for i in range(N_Y):
+        row[R_Y + i] = get(B, Y + i, ln)
+    plant.record(B, ln, row)
+    reference.record(B, ln, row)
+    disturbance.record(B, ln, row)
+    observer.record(B, ln, row)
+    C.record(B, ln, row)
+
+
+@njit(**_JIT)
+def _finalize(B, ln, status, t_end, n_samples, t_final, tc, S):
+    """Summary row of lane ln."""
+    index.summarise(B, ln, status, t_end, n_samples, t_final, tc, S)
+    disturbance.summarise(B, ln, S)
+    for i in range(N_Y):
+        S[S_Y + i] = get(B, Y + i, ln)
+
+
+# ------------------------------------------------------------------------------------------------
+# One block of W flights
+# ------------------------------------------------------------------------------------------------
+@njit(**_JIT)
+def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense):
+    """Fly the W lanes of B; lane ln < n_valid is flight idx[ln] (rows S[idx[ln]], R[idx[ln]])."""
+    alive = np.zeros(W, dtype=np.bool_)
+    any_xy = False
+    any_ref = False
+    any_sched = False
+    any_stop = False
+    m1_used = False
+    for ln in range(W):
+        _init_lane(B, ln)
+        alive[ln] = ln < n_valid
+        if alive[ln]:
+            any_xy = any_xy or par(B, plant.P_XY_ON, ln) != 0.0
+            any_sched = any_sched or int(par(B, plant.P_NSCHED, ln)) > 0
+            any_stop = any_stop or par(B, index.P_STOP_AT, ln) < math.inf
+            m1_used = m1_used or (par(B, observer.P_OBS_ON, ln) != 0.0
+                                  and par(B, observer.P_OBS_MODEL, ln)
+                                  == observer.MODEL_ESTIMATE)
+            for i in range(4):
+                any_ref = any_ref or par(B, reference.P_REF_AMP + i, ln) != 0.0
+    tc = dt * ratio
+    t_final = dt * n_steps
+    n_rec_cap = R.shape[1]
+    n_alive = n_valid
+    n_samples = 0
+    n_rec = 0
+    h2 = 0.5 * dt
+    h6 = dt / 6.0
+    k = 0
+    while k < n_steps and n_alive > 0:
+        t = k * dt
+        if any_sched:
+            for ln in range(W):
+                plant.schedule(B, ln, t)
+        _prepare_lanes(B, t, dense)
+        _trig_lanes(B, t, any_xy, any_ref)
+        if k % ratio == 0:
+            _ctrl_lanes(B, t, tc, dense)
+            if n_rec < n_rec_cap and n_samples % record_every == 0:
+                for ln in range(W):
+                    if alive[ln]:
+                        _record(B, ln, t, R[idx[ln], n_rec])
+                n_rec += 1
+            n_samples += 1
+            if any_stop and (n_samples & 15) == 0:
+                for ln in range(W):
+                    if alive[ln]:
+                        stop_at = par(B, index.P_STOP_AT, ln)
+                        if stop_at < math.inf and index.lower_bound(B, ln) >= stop_at:
+                            _finalize(B, ln, ST_STOPPED, t, n_samples, t_final, tc, S[idx[ln]])
+                            alive[ln] = False
+                            n_alive -= 1
+                if n_alive == 0:
+                    break
+        # ---- one RK4 step with held inputs ----
+        _deriv_lanes(B, dense, m1_used)
+        _stage_lanes(B, h2, True)
+        _stage_d(B, 1)
+        _trig_lanes(B, t + h2, any_xy, any_ref)
+        _deriv_lanes(B, dense, m1_used)
+        _stage_lanes(B, h2, False)
+        _trig_lanes(B, t + h2, any_xy, False)
+        _deriv_lanes(B, dense, m1_used)
+        _stage_lanes(B, dt, False)
+        _stage_d(B, 2)
+        _trig_lanes(B, t + dt, any_xy, any_ref)
+        _deriv_lanes(B, dense, m1_used)
+        _combine_lanes(B, h6, dense)
+        k += 1
+        # ---- divergence ----
+        for ln in range(W):
+            st = index.status_of(B, ln)
+            if st != 0.0:
+                if alive[ln]:
+                    _finalize(B, ln, int(st), k * dt, n_samples, t_final, tc, S[idx[ln]])
+                    alive[ln] = False
+                    n_alive -= 1
+                _reset(B, ln)  # keep the finished lane finite
+    for ln in range(W):
+        if alive[ln]:
+            _finalize(B, ln, ST_OK, t_final, n_samples, t_final, tc, S[idx[ln]])
+
+
+@njit(parallel=True, **_JIT)
+def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
+    """Run every row of P as an independent flight (blocks of W lanes, parallel over blocks).
+
+    ``P`` (n, N_P) parameter rows; ``S`` (n, N_S) receives the summaries; ``R`` (n, n_rec, N_R)
+    the records (n_rec may be 0). Flights are grouped by the observer's structure (block-diagonal
+    first), so that a block of lanes takes one path.
+    """
+    n = P.shape[0]
+    order = np.empty(n, dtype=np.int64)
+    ns = 0
+    for i in range(n):
+        if P[i, disturbance.P_OBS_BLOCK] != 0.0:
+            order[ns] = i
+            ns += 1
+    nd = 0
+    for i in range(n):
+        if P[i, disturbance.P_OBS_BLOCK] == 0.0:
+            order[ns + nd] = i
+            nd += 1
+    nbs = (ns + W - 1) // W
+    nbd = (nd + W - 1) // W
+    for bi in prange(nbs + nbd):
+        if bi < nbs:
+            start = bi * W
+            cnt = min(W, ns - start)
+            dense = False
+        else:
+            start = ns + (bi - nbs) * W
+            cnt = min(W, n - start)
+            dense = True
+        B = np.zeros(N_ROWS * W)
+        idx = np.empty(W, dtype=np.int64)
+        for ln in range(W):
+            src = order[start + min(ln, cnt - 1)]  # pad with the last valid flight
+            idx[ln] = src
+            load_params(B, ln, P[src], N_P)
+        _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, cnt, dense)
+
+
+@njit(**_JIT)
+def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist):
+    """dy/dt of one flight's RK4 state ``y`` (N_Y,) at time t, into ``dy``, with the true
+    parameters, applied inputs, Jr Omega_r and disturbance given (the stage derivative the
+    kernel integrates; for tests of the model)."""
+    B = np.zeros(N_ROWS * W)
+    load_params(B, 0, P, N_P)
+    C.init(B, 0)
+    for i in range(N_Y):
+        put(B, YT + i, 0, y[i])
+    plant.hold(B, 0, a_true, u_app, jr_omega)
+    disturbance.hold(B, 0, dist)
+    plant.trig(B, 0, par(B, plant.P_XY_ON, 0) != 0.0)
+    reference.trig(B, 0, t)
+    _deriv_lane(B, 0, par(B, disturbance.P_OBS_BLOCK, 0) == 0.0, True)
+    for i in range(N_Y):
+        dy[i] = get(B, DY + i, 0)
+
+
+def empty_outputs(n_flights: int, n_rec: int):
+    """Allocate summary and record arrays for ``fly_batch``."""
+    S = np.zeros((n_flights, N_S))
+    R = np.full((n_flights, n_rec, N_R), np.nan)
+    return S, R

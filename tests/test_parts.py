@@ -1,0 +1,163 @@
+"""The closed loop as parts: layouts derived from declarations, one driver per controller, and a
+controller added from outside the package by the documented route (adaptquad.kernels.controllers).
+"""
+
+from __future__ import annotations
+
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from adaptquad import kernels
+from adaptquad.kernels import layout
+from adaptquad.kernels import names as K
+from adaptquad.kernels.controllers import adaptive as KA
+
+
+def test_layout_is_derived_and_disjoint():
+    regions = {"params": [], "states": [], "scratch": []}
+    for part in (kernels.plant, kernels.reference, kernels.disturbance, kernels.observer,
+                 kernels.index):
+        regions["params"].append(part.PAR)
+        if hasattr(part, "STATE"):
+            regions["states"].append(part.STATE)
+        regions["scratch"].append(part.SCR)
+    for name, fields in regions.items():
+        spans = sorted((f.start, f.stop) for f in fields if f.size)
+        for (a0, a1), (b0, _) in zip(spans, spans[1:], strict=False):
+            assert a1 <= b0, (name, spans)
+    # the common parameters end where the controller's begin, the state where the controller's
+    assert layout.N_P_COMMON == max(f.stop for f in regions["params"])
+    assert KA.PAR.start == layout.N_P_COMMON and KA.ST.start == layout.N_Y_COMMON == 20
+    assert KA.N_Y == 28 and K.Y_KAPPA == 12 and KA.Y_AHAT == 20 and KA.Y_DHAT == 24
+    # every declared field has a unit and a meaning
+    for part in (kernels.plant, kernels.index, KA):
+        for f in part.PAR.fields.values():
+            assert f.unit is not None and f.doc
+
+
+def test_driver_is_generated_per_controller_and_keyed_by_sources(tmp_path, monkeypatch):
+    monkeypatch.setenv("ADAPTQUAD_KERNEL_DIR", str(tmp_path))
+    name, text = kernels._source("adaptive")
+    assert "import adaptquad.kernels.controllers.adaptive as C" in text
+    name_pid, text_pid = kernels._source("pid")
+    assert name != name_pid and "import adaptquad.kernels.controllers.pid as C" in text_pid
+    with pytest.raises(ValueError, match="unknown controller kind 'nope'"):
+        kernels._source("nope")
+
+
+TOY = '''
+"""A toy controller: PD on the nominal model, written outside the package."""
+from numba import njit
+
+from adaptquad.kernels.layout import ST_OK, Y, controller_layout, get, par
+from adaptquad.kernels.plant import P_G, P_NOMINAL
+
+NAME = "toy"
+LAYOUT = controller_layout(NAME, params=[("kp", 4, "1/s^2", "stiffness"),
+                                         ("kd", 4, "1/s", "damping")])
+PAR = LAYOUT.params
+N_P, N_Y, N_S, N_R, N_ROWS = LAYOUT.N_P, LAYOUT.N_Y, LAYOUT.N_S, LAYOUT.N_R, LAYOUT.N_ROWS
+P_KP, P_KD = PAR["kp"], PAR["kd"]
+GAINS = {"kp": P_KP, "kd": P_KD}
+_INL = {"cache": True, "inline": "always"}
+
+
+@njit(**_INL)
+def _a(B, ln, i, qd, qd1, qd2):
+    e = get(B, Y + 2 + i, ln) - qd[i]
+    ed = get(B, Y + 8 + i, ln) - qd1[i]
+    return qd2[i] - par(B, P_KP + i, ln) * e - par(B, P_KD + i, ln) * ed
+
+
+@njit(**_INL)
+def command(B, ln, qd, qd1, qd2):
+    return (par(B, P_NOMINAL, ln) * (par(B, P_G, ln) + _a(B, ln, 0, qd, qd1, qd2)),
+            par(B, P_NOMINAL + 1, ln) * _a(B, ln, 1, qd, qd1, qd2),
+            par(B, P_NOMINAL + 2, ln) * _a(B, ln, 2, qd, qd1, qd2),
+            par(B, P_NOMINAL + 3, ln) * _a(B, ln, 3, qd, qd1, qd2))
+
+
+@njit(**_INL)
+def after_sample(B, ln, sat):
+    pass
+
+
+@njit(**_INL)
+def deriv(B, ln, qd, qd1, qd2):
+    pass
+
+
+@njit(**_INL)
+def after_step(B, ln):
+    pass
+
+
+@njit(**_INL)
+def status(B, ln):
+    return ST_OK
+
+
+@njit(**_INL)
+def estimate(B, ln, base):
+    return (par(B, P_NOMINAL, ln), par(B, P_NOMINAL + 1, ln), par(B, P_NOMINAL + 2, ln),
+            par(B, P_NOMINAL + 3, ln))
+
+
+@njit(**_INL)
+def reset(B, ln):
+    pass
+
+
+@njit(**_INL)
+def init(B, ln):
+    pass
+
+
+@njit(**_INL)
+def record(B, ln, row):
+    pass
+
+
+def fill(P, sc):
+    P[..., PAR.slice("kp")] = 4.0
+    P[..., PAR.slice("kd")] = 4.0
+
+
+def results(y, r):
+    return {}
+'''
+
+
+def test_a_controller_from_outside_the_package_flies(tmp_path, monkeypatch):
+    """The documented route: one module, one registration; nothing else changes."""
+    from adaptquad.kernels import controllers
+    from adaptquad.scenario import load_scenario
+    from adaptquad.simulate import build_params
+
+    (tmp_path / "toy_ctrl.py").write_text(textwrap.dedent(TOY))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("ADAPTQUAD_KERNEL_DIR", str(tmp_path / "kernels"))
+    monkeypatch.setattr(kernels, "_loaded", {})
+    import toy_ctrl
+
+    controllers.register("toy", toy_ctrl)
+    try:
+        kern = kernels.kernel("toy")
+        sc = load_scenario("hover").replace(**{"simulation.duration_s": 4.0})
+        common = build_params(sc)[:layout.N_P_COMMON]
+        P = np.zeros((1, toy_ctrl.N_P))
+        P[:, :layout.N_P_COMMON] = common
+        toy_ctrl.fill(P, sc)
+        S, R = kern.empty_outputs(1, 0)
+        kern.fly_batch(P, 1e-3, 1, 4000, 1, S, R)
+        assert S[0, K.S_STATUS] == K.ST_OK
+        # PD with poles at -2, -2 from the hover scenario's start: z settles to z_d
+        y = S[0, K.S_Y:]
+        qd0 = sc.reference.evaluate([4.0])[0]
+        assert abs(y[2] - qd0[0]) < 0.1 * max(1.0, abs(sc.initial.state()[2] - qd0[0]))
+    finally:
+        controllers._REGISTRY.pop("toy", None)
+        sys.modules.pop("toy_ctrl", None)
