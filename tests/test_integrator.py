@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from reference_model import simulate_reference
 
+from adaptquad.reference_model import simulate_reference
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import simulate
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from reference_model import simulate_reference
 
 from adaptquad.kernels import layout as K
+from adaptquad.reference_model import simulate_reference
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, simulate
 
