@@ -449,6 +449,81 @@ class Adaptation:
         object.__setattr__(self, "projection_hi", hi)
 
 
+CONTROLLER_KINDS = ("adaptive", "pid", "lqr", "smc")
+PID_ANTIWINDUP = ("freeze", "none")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Which control law flies (docs/controllers.md): the paper's adaptive controller
+    (``[gains]``, ``[adaptation]``) or a baseline with its own section ``[pid]``, ``[lqr]``,
+    ``[smc]``. The baselines use the nominal model a_n = the initial estimates."""
+
+    kind: str = "adaptive"
+
+    def __post_init__(self):
+        _choice("controller.kind", self.kind, CONTROLLER_KINDS)
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Cascaded PID per output: rate set point r = q_d_dot + ko (q_d - q), then PID on the rate
+    error with the derivative filtered (time constant tau_d) and the integrator frozen while a
+    rotor is saturated (``antiwindup = "freeze"``). Defaults: docs/controllers.md."""
+
+    ko: tuple = (2.0, 6.0, 6.0, 2.0)
+    kp: tuple = (6.0, 20.0, 20.0, 4.0)
+    ki: tuple = (4.0, 10.0, 10.0, 1.0)
+    kd: tuple = (0.0, 0.2, 0.2, 0.0)
+    tau_d: float = 0.02
+    antiwindup: str = "freeze"
+
+    def __post_init__(self):
+        object.__setattr__(self, "ko", _vec4("pid.ko", self.ko, positive=True))
+        object.__setattr__(self, "kp", _vec4("pid.kp", self.kp, positive=True))
+        object.__setattr__(self, "ki", _vec4("pid.ki", self.ki, nonneg=True))
+        object.__setattr__(self, "kd", _vec4("pid.kd", self.kd, nonneg=True))
+        tau = check_finite("pid.tau_d", self.tau_d)
+        if tau <= 0.0:
+            raise ConfigError("pid.tau_d", self.tau_d, "must be > 0 s (derivative filter)")
+        object.__setattr__(self, "tau_d", tau)
+        _choice("pid.antiwindup", self.antiwindup, PID_ANTIWINDUP)
+
+
+@dataclass(frozen=True)
+class LQRWeights:
+    """LQR on the hover linearisation: Q = diag(q_pos, q_vel) on the errors of q and q_dot,
+    R = diag(r) on v (N, N m). Defaults: double poles at -[3, 6, 6, 2] rad/s with Table 1's
+    a = [m, Ixx, Iyy, Izz] as a_n: q_pos = r (a w^2)^2, q_vel = 2 r a^2 w^2 (docs/controllers.md).
+    """
+
+    q_pos: tuple = (34.2225, 0.0729, 0.0729, 0.002704)
+    q_vel: tuple = (7.605, 0.00405, 0.00405, 0.001352)
+    r: tuple = (1.0, 1.0, 1.0, 1.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "q_pos", _vec4("lqr.q_pos", self.q_pos, positive=True))
+        object.__setattr__(self, "q_vel", _vec4("lqr.q_vel", self.q_vel, nonneg=True))
+        object.__setattr__(self, "r", _vec4("lqr.r", self.r, positive=True))
+
+
+@dataclass(frozen=True)
+class SMCGains:
+    """Sliding mode with a boundary layer: sigma = e_dot + lambda e, alpha = q_d_ddot -
+    lambda e_dot - k sigma - eta sat(sigma / phi). Defaults: docs/controllers.md."""
+
+    lambda_: tuple = (2.0, 6.0, 6.0, 2.0)
+    k: tuple = (4.0, 6.0, 6.0, 2.0)
+    eta: tuple = (2.0, 5.0, 5.0, 1.0)
+    phi: tuple = (0.5, 0.5, 0.5, 0.5)
+
+    def __post_init__(self):
+        object.__setattr__(self, "lambda_", _vec4("smc.lambda", self.lambda_, positive=True))
+        object.__setattr__(self, "k", _vec4("smc.k", self.k, nonneg=True))
+        object.__setattr__(self, "eta", _vec4("smc.eta", self.eta, nonneg=True))
+        object.__setattr__(self, "phi", _vec4("smc.phi", self.phi, positive=True))
+
+
 @dataclass(frozen=True)
 class Cost:
     """Performance index. ``form = "paper"``: J = SIVCL + SST + SLRS (eqs. 26-31), weights a, b,
@@ -705,6 +780,10 @@ class Scenario:
     disturbance: Disturbance = field(default_factory=Disturbance)
     observer: Observer = field(default_factory=Observer)
     adaptation: Adaptation = field(default_factory=Adaptation)
+    controller: Controller = field(default_factory=Controller)
+    pid: PIDGains = field(default_factory=PIDGains)
+    lqr: LQRWeights = field(default_factory=LQRWeights)
+    smc: SMCGains = field(default_factory=SMCGains)
     cost: Cost = field(default_factory=Cost)
     limits: Limits = field(default_factory=Limits)
     tuning: Tuning = field(default_factory=Tuning)
@@ -774,6 +853,12 @@ class Scenario:
                 raise ConfigError("observer.poles", list(self.observer.poles),
                                   "the observer gains they give overflow; choose poles closer "
                                   "to 0")
+        kind = self.controller.kind
+        if kind != "adaptive" and self.observer.enabled and self.observer.compensate:
+            raise ConfigError("observer.compensate", True,
+                              f"composite control (eq. 54) is implemented for controller.kind "
+                              f"= 'adaptive' only, not {kind!r}; set observer.compensate = "
+                              "false (the observer then only estimates d)")
         if dist.enabled and dist.t_on_s >= d:
             raise ConfigError("disturbance.t_on_s", dist.t_on_s,
                               f"must be < simulation.duration_s = {d} s when the disturbance is "
@@ -811,6 +896,10 @@ _SECTIONS = {
     "disturbance": Disturbance,
     "observer": Observer,
     "adaptation": Adaptation,
+    "controller": Controller,
+    "pid": PIDGains,
+    "lqr": LQRWeights,
+    "smc": SMCGains,
     "cost": Cost,
     "limits": Limits,
     "tuning": Tuning,
@@ -819,7 +908,7 @@ _SECTIONS = {
 
 
 def _file_key(cls, name: str) -> str:
-    return "lambda" if (cls is Gains and name == "lambda_") else name
+    return "lambda" if (cls in (Gains, SMCGains) and name == "lambda_") else name
 
 
 def _section_from_mapping(cls, data: Any, where: str):

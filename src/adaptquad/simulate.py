@@ -28,6 +28,11 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     """The kernel parameter row for a scenario (integration step ``dt``; default: the scenario)."""
     from .errors import ConfigError
 
+    kind = sc.controller.kind
+    if kind != "adaptive":
+        raise ConfigError("controller.kind", kind,
+                          "is not compiled yet: the kernel flies 'adaptive' only (the baselines "
+                          "fly in adaptquad.reference_model for now)")
     dt = sc.simulation.dt_s if dt is None else dt
     P = np.zeros(K.N_P)
     v = sc.vehicle
