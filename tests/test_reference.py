@@ -67,12 +67,21 @@ def _variants():
         "reference.omega_rad_s": [1.0] * 4})
 
 
+def _adapt_off():
+    # [adaptation] enabled = false (the stand-in baseline, issue 11 item 2d): a_hat and D_hat
+    # held at their initial values, in the kernel and in the reference alike
+    return load_scenario("sim3").replace(**{"simulation.duration_s": 2.0,
+                                            "adaptation.enabled": False,
+                                            "gains.gamma2": 0.5})
+
+
 # name -> (scenario, regression bound on states/estimates/D_hat/d_hat, reference step).
 # Regression bounds ~20-100x the measured maxima: 9.5e-13 (sim1), 2.5e-10 (sim2, d_hat),
-# 3.4e-9 (sim3, d_hat), 9.5e-8 (variants, d_hat). kappa and the final state (which holds kappa,
-# |kappa| up to ~130 in sim3) are held to TOL only.
+# 3.4e-9 (sim3, d_hat), 9.5e-8 (variants, d_hat), 2.5e-10 (adapt-off, d_hat). kappa and the
+# final state (which holds kappa, |kappa| up to ~130 in sim3) are held to TOL only.
 CASES = {"sim1": (_sim1, 1e-10, None), "sim2": (_sim2, 1e-8, None),
-         "sim3": (_sim3, 1e-7, None), "variants": (_variants, 2e-6, 1e-3)}
+         "sim3": (_sim3, 1e-7, None), "variants": (_variants, 2e-6, 1e-3),
+         "adapt-off": (_adapt_off, 1e-8, None)}
 
 
 @pytest.fixture(scope="module", params=sorted(CASES))
@@ -134,6 +143,9 @@ def test_scenario_features_exercised(pair):
         assert sc.observer.enabled and sc.observer.compensate
         assert np.max(np.abs(r.disturbance_estimate[:, 0])) > 1.0
         assert np.all(r.disturbance[r.t >= 7.5] == 0.0) and np.any(r.disturbance[r.t < 7.5] != 0)
+    elif name == "adapt-off":
+        assert np.all(r.estimates == sc.initial_estimates) and np.all(r.dhat_bias == 0.0)
+        assert np.all(ref.estimates == sc.initial_estimates) and np.all(ref.dhat_bias == 0.0)
     elif name == "variants":
         assert np.max(np.abs(r.dhat_bias[:, 0])) > 0.1  # D_hat moves
         assert np.sum(r.saturated) > 1000

@@ -9,19 +9,18 @@
   flight-steps actually simulated (sum over flights of t_end / dt: the kernel stops diverged
   flights early). Two gain sets: the paper's PSO box [0, 500]^3 for (Lambda, Gamma1, K_D), where
   many flights wind up (errata 13), and a "stable" box [0.1, 5]^3, which is the honest figure;
-* a baseline: the same closed loop written in plain numpy and integrated by one
+* a baseline: the same closed loop in plain numpy and integrated by one
   ``scipy.integrate.solve_ivp`` call per flight (RK45, rtol 1e-6), controller evaluated inside the
-  right-hand side (continuous in time);
-* agreement: a tight-tolerance reference (DOP853, rtol 1e-10, atol 1e-12) with the kernel's
-  zero-order hold, integrated piecewise over each hold interval, against the kernel's final
-  states (28: plant 12, a_hat 4, D_hat 4, kappa 8).
+  right-hand side (continuous in time): :meth:`adaptquad.reference_model.ReferenceModel.
+  run_continuous`;
+* agreement: the tight-tolerance reference (DOP853, rtol 1e-10, atol 1e-12) with the kernel's
+  zero-order hold, integrated piecewise over each step (:func:`adaptquad.reference_model.
+  ReferenceModel.run`), against the kernel's final states (28: plant 12, a_hat 4, D_hat 4,
+  kappa 8).
 
-The equations of both scipy implementations are written here from the paper and its errata
-(s = e_dot + Lambda e, v1 = cos(phi) cos(theta) u1, H = diag(m, I), C_I = -S(I eta_dot),
-U = Y a_hat + C_gyro q_r_dot - D_hat - K_D s, a_hat_dot = -Gamma1 Y^T s, D_hat_dot = Gamma2 s,
-kappa_dot = (A - Lv C) kappa + A Lv v - Lv (f + g1 u + C Lv v), d_hat = C (kappa + Lv v),
-composite v -= diag(gamma params) d_hat, signed Omega_r, rotor limits clipping squared speeds);
-they share no code with the kernel, only the parameter values.
+Both scipy loops are the one independent reference model of the tests
+(:mod:`adaptquad.reference_model`, derived there from the paper and its errata); it shares no
+code with the kernel, only the parameter values.
 """
 
 from __future__ import annotations
@@ -35,12 +34,11 @@ import time
 import numba
 import numpy as np
 import scipy
-from scipy.integrate import solve_ivp
-from scipy.linalg import expm
 
 from .kernels import layout as K
 from .kernels.flight import empty_outputs, fly_batch
-from .scenario import MODELS, Scenario, load_scenario
+from .reference_model import ReferenceModel
+from .scenario import Scenario, load_scenario
 from .simulate import build_params, set_gains
 
 GAINS = ("lambda", "gamma1", "k_d")
@@ -109,257 +107,32 @@ def _throughput(wall: float, S: np.ndarray, dt: float) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------
-# The closed loop in plain numpy (shared by the baseline and the zero-order-hold reference)
+# the scipy closed loop: adaptquad.reference_model (one implementation for tests and bench)
 # ------------------------------------------------------------------------------------------------
-class ClosedLoop:
-    """Plant (eq. 6), adaptive controller (corrected eqs. 14-24), observer (eqs. 45-49) and
-    composite control (eq. 54) for one flight, from a scenario and that flight's gains."""
-
-    def __init__(self, sc: Scenario, lam, gamma1, kd, gamma2=None):
-        v = sc.vehicle
-        if sc.adaptation.antiwindup != "none":
-            raise ValueError("the scipy closed loop implements antiwindup = 'none' only")
-        if sc.plant.schedule_times_s:
-            raise ValueError("the scipy closed loop implements constant true parameters only")
-        self.g = v.g
-        self.a_true = np.array([v.m, v.Ixx, v.Iyy, v.Izz])
-        self.jr, self.arm, self.b, self.dcoef = v.Jr, v.L, v.b, v.d
-        self.limits = sc.rotors.limits
-        self.wmin2, self.wmax2 = v.w_min**2, v.w_max**2
-        self.lam = np.broadcast_to(np.asarray(lam, float), (4,)).copy()
-        self.gamma1 = np.broadcast_to(np.asarray(gamma1, float), (4,)).copy()
-        self.kd = np.broadcast_to(np.asarray(kd, float), (4,)).copy()
-        g2 = sc.gains.gamma2 if gamma2 is None else gamma2
-        self.gamma2 = np.broadcast_to(np.asarray(g2, float), (4,)).copy()
-        self.ahat0 = sc.initial_estimates.copy()
-        self.x0 = sc.initial.state()
-        off, amp = sc.reference.si()
-        self.ref_off, self.ref_amp = off, amp
-        self.ref_w = np.asarray(sc.reference.omega_rad_s, float)
-        self.ref_ph = np.asarray(sc.reference.phase_rad, float)
-        dist = sc.disturbance
-        self.A = np.asarray(dist.A, float)
-        self.C = np.asarray(dist.C, float)
-        self.chi0 = np.asarray(dist.chi0, float)
-        self.dist_on = dist.enabled
-        self.t_on, self.t_off = dist.t_on_s, dist.t_off_s
-        # chi(t) = expm(A t) chi0 in closed form by eigen-decomposition (exact for the paper's
-        # harmonic exosystem); fall back to expm if A is (nearly) defective
-        lam_a, V = np.linalg.eig(self.A)
-        self._eig = None
-        if np.linalg.cond(V) < 1e8:
-            self._eig = (lam_a, V, np.linalg.solve(V, self.chi0.astype(complex)))
-        obs = sc.observer
-        self.obs_on = obs.enabled
-        self.comp_on = obs.enabled and obs.compensate
-        self.obs_model = MODELS[obs.model]
-        self.gamma_model = MODELS[obs.gamma_model]
-        self.Lv = obs.gain_matrix(self.A, self.C) if obs.enabled else np.zeros((8, 4))
-        self.AmLC = self.A - self.Lv @ self.C
-        self.ALv = self.A @ self.Lv
-        self.CLv = self.C @ self.Lv
-        # inverse allocation (eq. 5): w^2 = M^-1 u
-        b, d, arm = self.b, self.dcoef, self.arm
-        M = np.array([[b, b, b, b],
-                      [0.0, -b * arm, 0.0, b * arm],
-                      [-b * arm, 0.0, b * arm, 0.0],
-                      [-d, d, -d, d]])
-        self.M = M
-        self.Minv = np.linalg.inv(M)
-
-    # pieces ------------------------------------------------------------------------------
-    def y0(self) -> np.ndarray:
-        y = np.zeros(K.N_Y)
-        y[:12] = self.x0
-        y[12:16] = self.ahat0
-        vel = np.array([y[8], y[9], y[10], y[11]])
-        y[20:28] = -self.Lv @ vel  # chi_hat(0) = 0
-        return y
-
-    def chi(self, t: float) -> np.ndarray:
-        if self._eig is not None:
-            lam_a, V, c0 = self._eig
-            return (V @ (np.exp(lam_a * t) * c0)).real
-        return expm(self.A * t) @ self.chi0
-
-    def window(self, t: float) -> bool:
-        return self.dist_on and self.t_on <= t < self.t_off
-
-    def reference(self, t: float):
-        arg = self.ref_w * t + self.ref_ph
-        sn, cs = np.sin(arg), np.cos(arg)
-        qd = self.ref_off + self.ref_amp * sn
-        qd1 = self.ref_amp * self.ref_w * cs
-        qd2 = -self.ref_amp * self.ref_w**2 * sn
-        return qd, qd1, qd2
-
-    def model(self, y, which: int) -> np.ndarray:
-        if which == 1:
-            return y[12:16]
-        if which == 2:
-            return self.a_true
-        return self.ahat0
-
-    def errors(self, t, y):
-        qd, qd1, qd2 = self.reference(t)
-        e = y[2:6] - qd
-        e1 = y[8:12] - qd1
-        s = e1 + self.lam * e
-        qr1 = qd1 - self.lam * e
-        qr2 = qd2 - self.lam * e1
-        return s, qr1, qr2
-
-    def regressor(self, y, qr1, qr2) -> np.ndarray:
-        """Y(eta_dot, q_r_dot, q_r_ddot) of eq. 20 with H = diag(m, I), C_I = -S(I eta_dot).
-
-        C_I q_r_dot = -(I eta_dot) x q_r_dot = q_r_dot x (I eta_dot), linear in [Ixx, Iyy, Izz].
-        """
-        p, q, r = y[9], y[10], y[11]
-        pr, qrr, rr = qr1[1], qr1[2], qr1[3]
-        return np.array([
-            [qr2[0] + self.g, 0.0, 0.0, 0.0],
-            [0.0, qr2[1], -rr * q, qrr * r],
-            [0.0, rr * p, qr2[2], -pr * r],
-            [0.0, -qrr * p, pr * q, qr2[3]],
-        ])
-
-    def dhat(self, y) -> np.ndarray:
-        if not self.obs_on:
-            return np.zeros(4)
-        vel = y[8:12]
-        return self.C @ (y[20:28] + self.Lv @ vel)
-
-    def command(self, t, y, jr_omega):
-        """Controller at (t, y) with Jr Omega_r = ``jr_omega``: applied u and applied Jr Omega_r.
-
-        ``jr_omega`` None: Omega_r of the command itself (an algebraic loop, resolved by one
-        fixed-point pass from the command without gyroscopic compensation; Jr Omega_r is ~1e-4
-        of the attitude torques).
-        """
-        s, qr1, qr2 = self.errors(t, y)
-        Y = self.regressor(y, qr1, qr2)
-        v0 = Y @ y[12:16] - y[16:20] - self.kd * s
-        if self.comp_on:
-            v0 -= self.model(y, self.gamma_model) * self.dhat(y)
-        c = 1.0 / (math.cos(y[3]) * math.cos(y[4]))
-        if jr_omega is None:
-            _, jr_omega = self._apply(v0, c)
-        # known gyroscopic part C_gyro q_r_dot = -(Jr Omega_r e3) x q_r_dot (errata 3, 15)
-        v = v0.copy()
-        v[1] += jr_omega * qr1[2]
-        v[2] -= jr_omega * qr1[1]
-        u_app, jr_app = self._apply(v, c)
-        return u_app, jr_app, s, Y
-
-    def _apply(self, v, c):
-        """u1 = v1 / (cos phi cos theta), rotor speeds, limits (clip w^2): applied u, Jr Omega_r."""
-        u = v.copy()
-        u[0] = v[0] * c
-        w2 = self.Minv @ u
-        if self.limits:
-            w2 = np.clip(w2, self.wmin2, self.wmax2)
-            u_app = self.M @ w2
-            w_app = np.sqrt(w2)
-        else:
-            u_app = u
-            w_app = np.sign(w2) * np.sqrt(np.abs(w2))
-        return u_app, self.jr * (-w_app[0] + w_app[1] - w_app[2] + w_app[3])  # errata 4
-
-    def rhs_held(self, t, y, u, jr_omega, dist, xy_on=True) -> np.ndarray:
-        """dy/dt with the inputs u (applied) and Jr Omega_r held, disturbance accelerations dist."""
-        g = self.g
-        m, ixx, iyy, izz = self.a_true
-        phi, theta, psi = y[3], y[4], y[5]
-        p, q, r = y[9], y[10], y[11]
-        cphi, cth = math.cos(phi), math.cos(theta)
-        dy = np.empty(K.N_Y)
-        dy[0:3] = y[6:9]
-        dy[3:6] = y[9:12]
-        if xy_on:
-            sphi, sth, cpsi, spsi = math.sin(phi), math.sin(theta), math.cos(psi), math.sin(psi)
-            dy[6] = (cphi * sth * cpsi + sphi * spsi) * u[0] / m
-            dy[7] = (cphi * sth * spsi - sphi * cpsi) * u[0] / m
-        else:
-            dy[6] = dy[7] = 0.0
-        dy[8] = -g + cphi * cth * u[0] / m + dist[0]
-        dy[9] = (q * r * (iyy - izz) - jr_omega * q + u[1]) / ixx + dist[1]
-        dy[10] = (r * p * (izz - ixx) + jr_omega * p + u[2]) / iyy + dist[2]
-        dy[11] = (p * q * (ixx - iyy) + u[3]) / izz + dist[3]
-        s, qr1, qr2 = self.errors(t, y)
-        Y = self.regressor(y, qr1, qr2)
-        dy[12:16] = -self.gamma1 * (Y.T @ s)  # eq. 23
-        dy[16:20] = self.gamma2 * s  # eq. 24
-        if self.obs_on:
-            am = self.model(y, self.obs_model)
-            vel = y[8:12]
-            f_g1u = np.array([
-                -g + cphi * cth * u[0] / am[0],
-                (q * r * (am[2] - am[3]) - jr_omega * q + u[1]) / am[1],
-                (r * p * (am[3] - am[1]) + jr_omega * p + u[2]) / am[2],
-                (p * q * (am[1] - am[2]) + u[3]) / am[3],
-            ])
-            # eq. 48 with the sign of errata 6
-            dy[20:28] = self.AmLC @ y[20:28] + self.ALv @ vel - self.Lv @ (f_g1u + self.CLv @ vel)
-        else:
-            dy[20:28] = 0.0
-        return dy
-
-    def rhs_continuous(self, t, y) -> np.ndarray:
-        """The baseline: controller evaluated inside the right-hand side, continuous in time.
-
-        The gyroscopic compensation needs Omega_r of the command it is part of (an algebraic
-        loop); one fixed-point pass resolves it (Jr Omega_r is ~1e-4 of the attitude torques).
-        """
-        u, jr_omega, _, _ = self.command(t, y, None)
-        dist = self.C @ self.chi(t) if self.window(t) else np.zeros(4)
-        return self.rhs_held(t, y, u, jr_omega, dist)
+def baseline_flight(sc: Scenario, duration_s: float):
+    """The naive baseline: one solve_ivp call (RK45, rtol 1e-6) for the whole flight with the
+    controller inside the right-hand side; returns (final state (28), nfev, solver status)."""
+    y, nfev, status = ReferenceModel(sc).run_continuous(duration_s, method="RK45",
+                                                        rtol=BASELINE_RTOL, atol=BASELINE_ATOL)
+    return y[:K.N_Y], nfev, status
 
 
-def baseline_flight(cl: ClosedLoop, duration_s: float):
-    """One solve_ivp call (RK45, rtol 1e-6) for the whole flight; returns (final state, nfev)."""
-    sol = solve_ivp(cl.rhs_continuous, (0.0, duration_s), cl.y0(), method="RK45",
-                    rtol=BASELINE_RTOL, atol=BASELINE_ATOL)
-    return sol.y[:, -1], sol.nfev, sol.status
-
-
-def zoh_reference(cl: ClosedLoop, duration_s: float, tc: float):
-    """The kernel's sampled-data loop, integrated tightly: the controller is evaluated at
-    t_k = k Tc and held over [t_k, t_k + Tc); a_hat, D_hat and kappa are continuous states
-    integrated with the plant (DOP853, rtol 1e-10, atol 1e-12, one solve_ivp per interval).
-
-    Conventions of the kernel: the gyroscopic compensation of sample k uses Jr Omega_r of the
-    rotor speeds applied since sample k-1 (0 at k = 0); the disturbance window is decided at the
-    start of each interval; chi is exact (chi(t_k) = expm(A t_k) chi0).
-    """
-    n = int(round(duration_s / tc))
-    y = cl.y0()
-    jr_omega = 0.0
-    nfev = 0
-    for k in range(n):
-        t0 = k * tc
-        u, jr_omega, _, _ = cl.command(t0, y, jr_omega)
-        win = cl.window(t0)
-
-        def f(t, yy, u=u, jr=jr_omega, win=win):
-            dist = cl.C @ cl.chi(t) if win else np.zeros(4)
-            return cl.rhs_held(t, yy, u, jr, dist)
-
-        t1 = (k + 1) * tc
-        sol = solve_ivp(f, (t0, t1), y, method="DOP853", rtol=REF_RTOL, atol=REF_ATOL,
-                        first_step=t1 - t0)
-        nfev += sol.nfev
-        y = sol.y[:, -1]
-        if not np.all(np.isfinite(y)):
-            break
-    return y, nfev
+def zoh_reference(sc: Scenario, duration_s: float):
+    """The kernel's sampled-data loop, integrated tightly (DOP853, rtol 1e-10, atol 1e-12, one
+    solve_ivp per integration step, zero-order hold of the control): (final state (28), nfev)."""
+    r = ReferenceModel(sc, rtol=REF_RTOL, atol=REF_ATOL).run(duration_s)
+    return r.final[:K.N_Y], r.nfev
 
 
 # ------------------------------------------------------------------------------------------------
 # the benchmark
 # ------------------------------------------------------------------------------------------------
-def _gains_of(P_row: np.ndarray):
-    return (P_row[K.P_LAMBDA:K.P_LAMBDA + 4], P_row[K.P_GAMMA1:K.P_GAMMA1 + 4],
-            P_row[K.P_KD:K.P_KD + 4], P_row[K.P_GAMMA2:K.P_GAMMA2 + 4])
+def _with_gains_of(sc: Scenario, P_row: np.ndarray) -> Scenario:
+    """The scenario flown by the kernel row ``P_row`` (its gains)."""
+    return sc.replace(**{"gains.lambda": P_row[K.P_LAMBDA:K.P_LAMBDA + 4].tolist(),
+                         "gains.gamma1": P_row[K.P_GAMMA1:K.P_GAMMA1 + 4].tolist(),
+                         "gains.k_d": P_row[K.P_KD:K.P_KD + 4].tolist(),
+                         "gains.gamma2": P_row[K.P_GAMMA2:K.P_GAMMA2 + 4].tolist()})
 
 
 def bench_bytes(n_flights: int) -> int:
@@ -519,9 +292,9 @@ def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
     bl_nfev = []
     bl_diff = []
     for i in ok_idx:
-        cl = ClosedLoop(sc, *_gains_of(P_stab[i]))
+        sci = _with_gains_of(sc, P_stab[i])
         t0 = time.perf_counter()
-        yb, nfev, status = baseline_flight(cl, duration)
+        yb, nfev, status = baseline_flight(sci, duration)
         bl_wall += time.perf_counter() - t0
         bl_time += duration
         bl_nfev.append(int(nfev))
@@ -552,9 +325,9 @@ def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
     per_group = {"plant": [], "a_hat": [], "D_hat": [], "kappa": []}
     ref_wall = 0.0
     for j, i in enumerate(ok_idx):
-        cl = ClosedLoop(sc, *_gains_of(P_stab[i]))
+        sci = _with_gains_of(sc, P_stab[i])
         t0 = time.perf_counter()
-        yr, _ = zoh_reference(cl, ad, tc)
+        yr, _ = zoh_reference(sci, ad)
         ref_wall += time.perf_counter() - t0
         yk = S_ad[j, K.S_Y:K.S_Y + K.N_Y]
         d = np.abs(yk - yr)
@@ -616,5 +389,4 @@ def format_report(d: dict) -> str:
     return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
 
 
-__all__ = ["run_bench", "format_report", "ClosedLoop", "baseline_flight", "zoh_reference",
-           "cpu_model"]
+__all__ = ["run_bench", "format_report", "baseline_flight", "zoh_reference", "cpu_model"]

@@ -1,10 +1,35 @@
 """Independent plain-numpy/scipy reference of the adaptquad closed loop (not the kernel's code).
 
-Used by ``test_reference.py`` and ``test_integrator.py`` to check the compiled RK4 kernel
-(``adaptquad.kernels.flight``) against a DOP853 integration of the same sampled-data closed loop.
-Only scenario *data* is read from a :class:`adaptquad.scenario.Scenario` (plus the scenario's
-observer-gain construction ``sc.observer.gain_matrix``); nothing of the kernel or of
-``adaptquad.simulate`` is used.
+One reference serves the tests (``test_reference.py``, ``test_integrator.py``,
+``test_baselines.py``: the compiled RK4 kernel ``adaptquad.kernels`` against a DOP853
+integration of the same sampled-data closed loop) and ``adaptquad bench`` (the same loop with
+the control inside the right-hand side, continuous in time, as the naive scipy baseline). Only
+scenario *data* is read from a :class:`adaptquad.scenario.Scenario`, plus two design functions
+of the scenario: the observer gains ``sc.observer.gain_matrix`` and the LQR gain
+:func:`adaptquad.design.lqr_gain`; nothing of the kernel or of ``adaptquad.simulate`` is used.
+
+Controllers
+-----------
+The controller is a part of its own (``[controller] kind``; the laws, equation by equation, are
+in ``docs/controllers.md``). A controller is an object with
+
+* ``n_states`` (int): its continuous states xc, integrated with the plant between samples;
+* ``states0(x, ref) -> xc0``: initial states from the plant state x (12) and the reference at
+  t = 0 (PID needs it for f(0) = eps(0));
+* ``rhs(t, x, xc, ref, sat) -> dxc``: their derivative; ``sat`` is True when a rotor command
+  was outside the limits at the last control sample and the limits are on;
+* ``command(t, x, xc, ref, omega_r) -> v``: the virtual input v = [v1, u2, u3, u4] with
+  v1 = cos(phi) cos(theta) u1, at a control sample; ``omega_r`` is the signed rotor sum
+  -w1 + w2 - w3 + w4 of the speeds applied over the previous hold (errata 4);
+* ``params(xc) -> a`` and ``bias(xc) -> D_hat``: the parameter vector [m, Ixx, Iyy, Izz] the
+  controller currently works with (a_hat for the adaptive law, the nominal a_n otherwise; read by
+  the observer's ``model = "estimate"``) and its bias estimate (zeros unless adaptive);
+
+with ``ref = (q_d, q_d_dot, q_d_ddot)`` (4-vectors for q = [z, phi, theta, psi]). The loop then
+applies u1 = v1 / (cos phi cos theta), the allocation of eq. 5, the rotor limits and the
+zero-order hold. :class:`Controller` gives the defaults (no states, nominal parameters); the
+kinds are registered in :data:`CONTROLLERS`; ``ReferenceModel(sc, controller=obj)`` flies any
+object with this interface.
 
 Derivation (paper eqs. 2-8, 9-25, 42-54 with errata 1-9, 13-15)
 ----------------------------------------------------------------
@@ -28,8 +53,8 @@ Allocation (eq. 4/5).  u = M w^2 with M = [[b, b, b, b], [0, -bL, 0, bL], [-bL, 
 [-d, d, -d, d]]; the commanded squared speeds are M^-1 u (solved numerically here), clipped to
 [w_min^2, w_max^2] when the limits are on; the applied u is M w2_clipped.
 
-Controller (errata 1-3, 15).  With the virtual input v1 = cos(phi) cos(theta) u1 the altitude row
-is m z_ddot + m g = v1 + m d1, so for q
+Adaptive controller (errata 1-3, 15).  With the virtual input v1 = cos(phi) cos(theta) u1 the
+altitude row is m z_ddot + m g = v1 + m d1, so for q
     H q_ddot + C(eta_dot) q_dot + G = v + H d,  H = diag(m, Ixx, Iyy, Izz), G = [m g, 0, 0, 0],
 and on the attitude rows C eta_dot must equal eta_dot x (I eta_dot) + Jr Omega_r (eta_dot x e3)
 = -(I eta_dot + Jr Omega_r e3) x eta_dot, i.e. C = -S(I eta_dot + Jr Omega_r e3) = C_I + C_gyro
@@ -71,6 +96,13 @@ because the speeds about to be commanded depend on v itself.  a_hat, D_hat, kapp
 continuous states integrated together with the plant (their derivatives use the state at every
 instant).  The parameter schedule and the disturbance window are sampled at the start of each
 integration step of length ``step`` (the kernel's dt) and held over that step.
+
+Continuous control (:meth:`ReferenceModel.run_continuous`, the naive baseline of ``adaptquad
+bench``).  The controller is evaluated inside the right-hand side at every instant, with the
+schedule, the window and the saturation flag taken at that instant.  The Omega_r the command
+needs is that of the command itself (an algebraic loop): one fixed-point pass resolves it (the
+command at Omega_r = 0, its applied speeds' Omega_r, the command again; Jr Omega_r is ~1e-4 of
+the attitude torques).
 """
 
 from __future__ import annotations
@@ -81,12 +113,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .design import lqr_gain
+
 N_PLANT = 12
-I_AHAT = 12
-I_DHAT = 16
-I_KAPPA = 20
-I_CHI = 28
-N_Z = 36
+NU = [8, 9, 10, 11]  # velocity rows [z_dot, p, q, r] of the plant state
 
 
 @dataclass
@@ -95,7 +125,8 @@ class RefResult:
 
     t: np.ndarray
     states: np.ndarray  # (n, 12)
-    estimates: np.ndarray  # (n, 4)
+    controller_states: np.ndarray  # (n, n_states)
+    estimates: np.ndarray  # (n, 4) the controller's parameters (a_hat, or a_n)
     dhat_bias: np.ndarray  # (n, 4)
     kappa: np.ndarray  # (n, 8)
     disturbance_estimate: np.ndarray  # (n, 4)
@@ -103,7 +134,10 @@ class RefResult:
     w_app: np.ndarray  # (n, 4)
     u_cmd: np.ndarray  # (n, 4)
     u_app: np.ndarray  # (n, 4)
-    final: np.ndarray  # (36,) state at the end
+    v: np.ndarray  # (n, 4) virtual input after composite control
+    saturated: np.ndarray  # (n,) a rotor command outside [w_min, w_max]
+    final: np.ndarray  # state at the end: plant 12, controller n_states, kappa 8, chi 8
+    nfev: int = 0
 
 
 def rotor_matrix(b: float, d: float, arm: float) -> np.ndarray:
@@ -119,27 +153,68 @@ def _skew(v):
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-class ReferenceModel:
-    """The closed loop of a Scenario, integrated piecewise with DOP853."""
+def signed_rotor_sum(w) -> float:
+    """Omega_r = -w1 + w2 - w3 + w4 (errata 4)."""
+    return -w[0] + w[1] - w[2] + w[3]
 
-    def __init__(self, sc, step: float | None = None, rtol: float = 1e-10, atol: float = 1e-12):
-        veh = sc.vehicle
-        self.g = veh.g
-        self.jr = veh.Jr
-        self.M = rotor_matrix(veh.b, veh.d, veh.L)
-        self.Minv = np.linalg.inv(self.M)
-        self.wmin, self.wmax = veh.w_min, veh.w_max
-        self.limits = bool(sc.rotors.limits)
-        self.a0 = np.array([veh.m, veh.Ixx, veh.Iyy, veh.Izz])
-        self.nominal = self.a0 * np.asarray(sc.estimates.factor, dtype=float)
-        self.sched_t = list(sc.plant.schedule_times_s)
-        self.sched_f = [np.asarray(f, dtype=float) for f in sc.plant.schedule_factors]
-        sim = sc.simulation
-        self.tc = sim.control_period_s
-        self.step = sim.dt_s if step is None else step
-        self.ratio = int(round(self.tc / self.step))
-        assert abs(self.ratio * self.step - self.tc) < 1e-12 * self.tc
-        self.duration = sim.duration_s
+
+@dataclass(frozen=True)
+class Nominal:
+    """What every controller knows: a_n = [m, Ixx, Iyy, Izz] (the scenario's initial estimates),
+    g and Jr."""
+
+    a: np.ndarray
+    g: float
+    jr: float
+
+
+def nominal_inversion(nom: Nominal, x, alpha, omega_r: float) -> np.ndarray:
+    """v that gives q_ddot = alpha under eq. 6 with a = a_n, d = 0 and v1 = cos phi cos theta u1:
+
+    v1 = m (g + alpha_z); u2 = Ixx alpha_phi - q r (Iyy - Izz) + Jr Omega_r q;
+    u3 = Iyy alpha_theta - r p (Izz - Ixx) - Jr Omega_r p; u4 = Izz alpha_psi - p q (Ixx - Iyy)
+    (p, q, r the Euler rates, x[9:12])."""
+    p, q, r = x[9], x[10], x[11]
+    m, ixx, iyy, izz = nom.a
+    jo = nom.jr * omega_r
+    return np.array([m * (nom.g + alpha[0]),
+                     ixx * alpha[1] - q * r * (iyy - izz) + jo * q,
+                     iyy * alpha[2] - r * p * (izz - ixx) - jo * p,
+                     izz * alpha[3] - p * q * (ixx - iyy)])
+
+
+class Controller:
+    """Defaults of the controller interface (see the module docstring): no states, the nominal
+    parameters, no bias estimate. Subclasses implement ``command``."""
+
+    n_states = 0
+
+    def __init__(self, sc, nom: Nominal):
+        self.nom = nom
+
+    def states0(self, x, ref) -> np.ndarray:
+        return np.zeros(self.n_states)
+
+    def rhs(self, t, x, xc, ref, sat) -> np.ndarray:
+        return np.zeros(self.n_states)
+
+    def command(self, t, x, xc, ref, omega_r) -> np.ndarray:
+        raise NotImplementedError
+
+    def params(self, xc) -> np.ndarray:
+        return self.nom.a.copy()
+
+    def bias(self, xc) -> np.ndarray:
+        return np.zeros(4)
+
+
+class Adaptive(Controller):
+    """The paper's controller (eqs. 14-24, errata 1-3, 15): xc = [a_hat (4), D_hat (4)]."""
+
+    n_states = 8
+
+    def __init__(self, sc, nom):
+        super().__init__(sc, nom)
         gains = sc.gains
         self.lam = np.asarray(gains.lambda_, dtype=float)
         self.gamma1 = np.asarray(gains.gamma1, dtype=float)
@@ -149,6 +224,164 @@ class ReferenceModel:
         if aw not in ("none", "freeze"):
             raise NotImplementedError("reference model: projection anti-windup not modelled")
         self.freeze = aw == "freeze"
+        self.adapt = bool(sc.adaptation.enabled)
+
+    def states0(self, x, ref):
+        return np.concatenate([self.nom.a, np.zeros(4)])
+
+    def errors(self, x, ref):
+        qd, qd1, qd2 = ref
+        e = x[2:6] - qd
+        e1 = x[8:12] - qd1
+        s = e1 + self.lam * e  # errata 1
+        qr1 = qd1 - self.lam * e
+        qr2 = qd2 - self.lam * e1
+        return s, qr1, qr2
+
+    def regressor(self, x, qr1, qr2) -> np.ndarray:
+        """Y with Y a = H q_r_ddot + C_I(eta_dot) q_r_dot + G.
+
+        C_I q_r_dot = -(I eta_dot) x eta_r_dot = eta_r_dot x (I eta_dot); its column j (the
+        derivative by I_j) is eta_r_dot x (e_j eta_dot_j), plus I_j q_r_ddot_j e_j on the
+        diagonal (eta_dot = [p, q, r], eta_r_dot = [p_r, q_r, r_r])."""
+        p, q, r = x[9], x[10], x[11]
+        pr, qr, rr = qr1[1], qr1[2], qr1[3]
+        return np.array([[qr2[0] + self.nom.g, 0.0, 0.0, 0.0],
+                         [0.0, qr2[1], -rr * q, qr * r],
+                         [0.0, rr * p, qr2[2], -pr * r],
+                         [0.0, -qr * p, pr * q, qr2[3]]])
+
+    def rhs(self, t, x, xc, ref, sat):
+        if not self.adapt or (self.freeze and sat):
+            return np.zeros(8)
+        s, qr1, qr2 = self.errors(x, ref)
+        Y = self.regressor(x, qr1, qr2)
+        return np.concatenate([-self.gamma1 * (Y.T @ s),  # eq. 23
+                               self.gamma2 * s])  # eq. 24
+
+    def command(self, t, x, xc, ref, omega_r):
+        s, qr1, qr2 = self.errors(x, ref)
+        Y = self.regressor(x, qr1, qr2)
+        cgyro = np.zeros((4, 4))
+        cgyro[1:4, 1:4] = -_skew(np.array([0.0, 0.0, self.nom.jr * omega_r]))  # errata 3, 15
+        return Y @ xc[0:4] + cgyro @ qr1 - xc[4:8] - self.kd * s
+
+    def params(self, xc):
+        return xc[0:4].copy()
+
+    def bias(self, xc):
+        return xc[4:8].copy()
+
+
+class PID(Controller):
+    """Cascaded PID on each output: xc = [I (4), f (4)] (docs/controllers.md)."""
+
+    n_states = 8
+
+    def __init__(self, sc, nom):
+        super().__init__(sc, nom)
+        g = sc.pid
+        self.ko, self.kp = np.asarray(g.ko, float), np.asarray(g.kp, float)
+        self.ki, self.kd = np.asarray(g.ki, float), np.asarray(g.kd, float)
+        self.tau = float(g.tau_d)
+        self.freeze = g.antiwindup == "freeze"
+
+    def rate_error(self, x, ref):
+        qd, qd1, _ = ref
+        r = qd1 + self.ko * (qd - x[2:6])  # rate set point
+        return r - x[8:12]
+
+    def states0(self, x, ref):
+        return np.concatenate([np.zeros(4), self.rate_error(x, ref)])  # f(0) = eps(0): no kick
+
+    def rhs(self, t, x, xc, ref, sat):
+        eps = self.rate_error(x, ref)
+        dI = np.zeros(4) if (self.freeze and sat) else eps
+        return np.concatenate([dI, (eps - xc[4:8]) / self.tau])
+
+    def command(self, t, x, xc, ref, omega_r):
+        eps = self.rate_error(x, ref)
+        D = (eps - xc[4:8]) / self.tau  # filtered derivative of eps
+        alpha = ref[2] + self.kp * eps + self.ki * xc[0:4] + self.kd * D
+        return nominal_inversion(self.nom, x, alpha, omega_r)
+
+
+class LQR(Controller):
+    """LQR on the hover linearisation, K from :func:`adaptquad.design.lqr_gain`."""
+
+    def __init__(self, sc, nom):
+        super().__init__(sc, nom)
+        w = sc.lqr
+        self.K = lqr_gain(nom.a, w.q_pos, w.q_vel, w.r)
+
+    def command(self, t, x, xc, ref, omega_r):
+        qd, qd1, qd2 = ref
+        ex = np.concatenate([x[2:6] - qd, x[8:12] - qd1])
+        v = self.nom.a * qd2 - self.K @ ex
+        v[0] += self.nom.a[0] * self.nom.g
+        return v
+
+
+class SMC(Controller):
+    """Sliding mode with a boundary layer on each output (docs/controllers.md)."""
+
+    def __init__(self, sc, nom):
+        super().__init__(sc, nom)
+        g = sc.smc
+        self.lam, self.k = np.asarray(g.lambda_, float), np.asarray(g.k, float)
+        self.eta, self.phi = np.asarray(g.eta, float), np.asarray(g.phi, float)
+
+    def sigma(self, x, ref):
+        e = x[2:6] - ref[0]
+        e1 = x[8:12] - ref[1]
+        return e1 + self.lam * e, e1
+
+    def command(self, t, x, xc, ref, omega_r):
+        sig, e1 = self.sigma(x, ref)
+        alpha = (ref[2] - self.lam * e1 - self.k * sig
+                 - self.eta * np.clip(sig / self.phi, -1.0, 1.0))
+        return nominal_inversion(self.nom, x, alpha, omega_r)
+
+
+CONTROLLERS = {"adaptive": Adaptive, "pid": PID, "lqr": LQR, "smc": SMC}
+
+
+class ReferenceModel:
+    """The closed loop of a Scenario, integrated piecewise with DOP853.
+
+    ``controller``: an object with the controller interface (module docstring), or a class
+    taking (sc, nominal); default: ``CONTROLLERS[sc.controller.kind]``.
+    """
+
+    def __init__(self, sc, step: float | None = None, rtol: float = 1e-10, atol: float = 1e-12,
+                 controller=None):
+        veh = sc.vehicle
+        if sc.rotors.priority != "none":
+            raise NotImplementedError("reference model: rotors.priority = 'attitude' not modelled")
+        self.g = veh.g
+        self.jr = veh.Jr
+        self.M = rotor_matrix(veh.b, veh.d, veh.L)
+        self.Minv = np.linalg.inv(self.M)
+        self.wmin, self.wmax = veh.w_min, veh.w_max
+        self.limits = bool(sc.rotors.limits)
+        self.a0 = np.array([veh.m, veh.Ixx, veh.Iyy, veh.Izz])
+        self.nominal = self.a0 * np.asarray(sc.estimates.factor, dtype=float)
+        self.nom = Nominal(a=self.nominal.copy(), g=self.g, jr=self.jr)
+        if controller is None:
+            controller = CONTROLLERS[sc.controller.kind]
+        self.ctrl = controller(sc, self.nom) if isinstance(controller, type) else controller
+        self.nc = int(self.ctrl.n_states)
+        self.i_kappa = N_PLANT + self.nc
+        self.i_chi = self.i_kappa + 8
+        self.n_z = self.i_chi + 8
+        self.sched_t = list(sc.plant.schedule_times_s)
+        self.sched_f = [np.asarray(f, dtype=float) for f in sc.plant.schedule_factors]
+        sim = sc.simulation
+        self.tc = sim.control_period_s
+        self.step = sim.dt_s if step is None else step
+        self.ratio = int(round(self.tc / self.step))
+        assert abs(self.ratio * self.step - self.tc) < 1e-12 * self.tc
+        self.duration = sim.duration_s
         ref = sc.reference
         scale = np.array([1.0, math.pi / 180.0, math.pi / 180.0, math.pi / 180.0])
         self.r_off = np.asarray(ref.offset, dtype=float) * scale
@@ -167,6 +400,7 @@ class ReferenceModel:
         self.obs_model = obs.model
         self.gamma_model = obs.gamma_model
         self.Lv = obs.gain_matrix(self.A, self.C) if self.obs_on else np.zeros((8, 4))
+        self.AmLC = self.A - self.Lv @ self.C
         ini = sc.initial
         self.x0 = np.concatenate([ini.position_m, np.radians(ini.attitude_deg),
                                   ini.velocity_m_s, np.radians(ini.rates_deg_s)])
@@ -190,30 +424,6 @@ class ReferenceModel:
         qd2 = -self.r_amp * self.r_w ** 2 * np.sin(arg)
         return qd, qd1, qd2
 
-    def errors(self, t, z):
-        qd, qd1, qd2 = self.reference(t)
-        e = z[2:6] - qd
-        e1 = z[8:12] - qd1
-        s = e1 + self.lam * e
-        qr1 = qd1 - self.lam * e
-        qr2 = qd2 - self.lam * e1
-        return s, qr1, qr2, qd
-
-    def regressor(self, z, qr1, qr2) -> np.ndarray:
-        """Y with Y a = H q_r_ddot + C_I(eta_dot) q_r_dot + G (built as a matrix)."""
-        Y = np.zeros((4, 4))
-        Y[0, 0] = qr2[0] + self.g
-        etad = z[9:12]
-        etr = qr1[1:4]
-        # C_I q_r_dot = -(I eta_dot) x eta_r_dot = eta_r_dot x (I eta_dot); column j of the
-        # inertia part: d/dI_j of that, i.e. eta_r_dot x (e_j eta_dot_j), plus I_j q_r_ddot_j e_j
-        for j in range(3):
-            col = np.zeros(3)
-            col[j] = etad[j]
-            Y[1:4, 1 + j] = np.cross(etr, col)
-            Y[1 + j, 1 + j] += qr2[1 + j]
-        return Y
-
     def acc(self, z, a, u, jr_om):
         """Eq. 6 velocity-row accelerations [z, phi, theta, psi] without disturbance."""
         phi, th = z[3], z[4]
@@ -226,9 +436,12 @@ class ReferenceModel:
             (p * q * (ixx - iyy) + u[3]) / izz,
         ])
 
+    def xc(self, z) -> np.ndarray:
+        return z[N_PLANT:N_PLANT + self.nc]
+
     def model_params(self, which, z, a_true):
         if which == "estimate":
-            return z[I_AHAT:I_AHAT + 4].copy()
+            return self.ctrl.params(self.xc(z))
         if which == "true":
             return a_true.copy()
         return self.nominal.copy()
@@ -236,15 +449,26 @@ class ReferenceModel:
     def dhat(self, z) -> np.ndarray:
         if not self.obs_on:
             return np.zeros(4)
-        return self.C @ (z[I_KAPPA:I_KAPPA + 8] + self.Lv @ z[[8, 9, 10, 11]])
+        return self.C @ (z[self.i_kappa:self.i_kappa + 8] + self.Lv @ z[NU])
+
+    def initial_state(self) -> np.ndarray:
+        z = np.zeros(self.n_z)
+        z[:N_PLANT] = self.x0
+        z[N_PLANT:self.i_kappa] = self.ctrl.states0(self.x0.copy(), self.reference(0.0))
+        z[self.i_kappa:self.i_kappa + 8] = -self.Lv @ z[NU]  # chi_hat(0) = 0
+        z[self.i_chi:self.i_chi + 8] = self.chi0
+        return z
 
     # --- closed loop ------------------------------------------------------------------------
-    def rhs(self, t, z, a_true, u, jr_om, win, frozen):
-        dz = np.zeros(N_Z)
+    def rhs(self, t, z, a_true, u, jr_om, win, sat, ref=None):
+        """dz/dt with the applied u and Jr Omega_r held; ``sat``: saturated and limits on;
+        ``ref``: the reference at t (computed if None)."""
+        dz = np.zeros(self.n_z)
         phi, th, psi = z[3], z[4], z[5]
         m = a_true[0]
         acc = self.acc(z, a_true, u, jr_om)
-        chi = z[I_CHI:I_CHI + 8]
+        ik, ic = self.i_kappa, self.i_chi
+        chi = z[ic:ic + 8]
         d = win * (self.C @ chi)
         dz[0:6] = z[6:12]
         dz[6] = (math.cos(phi) * math.sin(th) * math.cos(psi)
@@ -252,36 +476,36 @@ class ReferenceModel:
         dz[7] = (math.cos(phi) * math.sin(th) * math.sin(psi)
                  - math.sin(phi) * math.cos(psi)) * u[0] / m
         dz[8:12] = acc + d
-        if not frozen:
-            s, qr1, qr2, _ = self.errors(t, z)
-            Y = self.regressor(z, qr1, qr2)
-            dz[I_AHAT:I_AHAT + 4] = -self.gamma1 * (Y.T @ s)
-            dz[I_DHAT:I_DHAT + 4] = self.gamma2 * s
+        if self.nc:
+            ref = self.reference(t) if ref is None else ref
+            dz[N_PLANT:ik] = self.ctrl.rhs(t, z[:N_PLANT], self.xc(z), ref, sat)
         if self.obs_on:
             am = self.model_params(self.obs_model, z, a_true)
-            nu = z[[8, 9, 10, 11]]
-            kap = z[I_KAPPA:I_KAPPA + 8]
+            nu = z[NU]
+            kap = z[ik:ik + 8]
             acc_m = self.acc(z, am, u, jr_om)
-            dz[I_KAPPA:I_KAPPA + 8] = ((self.A - self.Lv @ self.C) @ kap + self.A @ (self.Lv @ nu)
-                                       - self.Lv @ (acc_m + self.C @ (self.Lv @ nu)))
-        dz[I_CHI:I_CHI + 8] = self.A @ chi
+            # eq. 48 with the sign of errata 6
+            dz[ik:ik + 8] = (self.AmLC @ kap + self.A @ (self.Lv @ nu)
+                             - self.Lv @ (acc_m + self.C @ (self.Lv @ nu)))
+        dz[ic:ic + 8] = self.A @ chi
         return dz
 
-    def control(self, t, z, a_true, jr_om_meas):
-        """Sampled controller at t: returns (u_cmd, u_app, w_cmd, w_app, Jr Omega_r, sat, dhat)."""
-        s, qr1, qr2, _ = self.errors(t, z)
-        Y = self.regressor(z, qr1, qr2)
-        cgyro = np.zeros((4, 4))
-        cgyro[1:4, 1:4] = -_skew(np.array([0.0, 0.0, jr_om_meas]))
-        v = Y @ z[I_AHAT:I_AHAT + 4] + cgyro @ qr1 - z[I_DHAT:I_DHAT + 4] - self.kd * s
+    def virtual(self, t, z, a_true, omega_r, ref=None):
+        """The controller's v at (t, z) with composite control (eq. 54); also d_hat."""
+        ref = self.reference(t) if ref is None else ref
+        v = self.ctrl.command(t, z[:N_PLANT], self.xc(z), ref, omega_r)
         dh = self.dhat(z)
         if self.comp_on:
             v = v - self.model_params(self.gamma_model, z, a_true) * dh
+        return v, dh
+
+    def allocate(self, v, z):
+        """u1 = v1 / (cos phi cos theta), eq. 5, limits: (u_cmd, u_app, w_cmd, w_app, sat)."""
         u_cmd = v.copy()
         u_cmd[0] = v[0] / (math.cos(z[3]) * math.cos(z[4]))
         w2 = self.Minv @ u_cmd
         w_cmd = np.sign(w2) * np.sqrt(np.abs(w2))
-        sat = bool(np.any(w_cmd > self.wmax) or np.any(w_cmd < self.wmin))
+        sat = bool(w_cmd.max() > self.wmax or w_cmd.min() < self.wmin)
         if self.limits:
             w2a = np.clip(w2, self.wmin ** 2, self.wmax ** 2)
             u_app = self.M @ w2a
@@ -289,53 +513,81 @@ class ReferenceModel:
         else:
             u_app = u_cmd.copy()
             w_app = w_cmd.copy()
-        jr_om = self.jr * (-w_app[0] + w_app[1] - w_app[2] + w_app[3])
-        return u_cmd, u_app, w_cmd, w_app, jr_om, sat, dh
+        return u_cmd, u_app, w_cmd, w_app, sat
+
+    def control(self, t, z, a_true, omega_meas):
+        """Sampled controller at t: (v, u_cmd, u_app, w_cmd, w_app, Omega_r applied, sat, dhat)."""
+        v, dh = self.virtual(t, z, a_true, omega_meas)
+        u_cmd, u_app, w_cmd, w_app, sat = self.allocate(v, z)
+        return v, u_cmd, u_app, w_cmd, w_app, signed_rotor_sum(w_app), sat, dh
 
     def run(self, duration: float | None = None) -> RefResult:
+        """The sampled-data loop (zero-order hold), one DOP853 call per integration step."""
         duration = self.duration if duration is None else duration
         n_steps = int(round(duration / self.step))
-        z = np.zeros(N_Z)
-        z[:12] = self.x0
-        z[I_AHAT:I_AHAT + 4] = self.nominal
-        z[I_KAPPA:I_KAPPA + 8] = -self.Lv @ z[[8, 9, 10, 11]]
-        z[I_CHI:I_CHI + 8] = self.chi0
-        rec = {k: [] for k in ("t", "z", "dh", "wc", "wa", "uc", "ua")}
-        jr_om = 0.0
+        z = self.initial_state()
+        rec = {k: [] for k in ("t", "z", "dh", "wc", "wa", "uc", "ua", "v", "sat")}
+        om = 0.0
         u_app = np.zeros(4)
-        frozen = False
+        sat_on = False
+        nfev = 0
         for k in range(n_steps):
             t = k * self.step
             a_true = self.true_params(t)
             if k % self.ratio == 0:
-                u_cmd, u_app, w_cmd, w_app, jr_new, sat, dh = self.control(t, z, a_true, jr_om)
-                jr_om = jr_new
-                frozen = self.freeze and sat and self.limits
-                rec["t"].append(t)
-                rec["z"].append(z.copy())
-                rec["dh"].append(dh)
-                rec["wc"].append(w_cmd)
-                rec["wa"].append(w_app)
-                rec["uc"].append(u_cmd)
-                rec["ua"].append(u_app)
+                v, u_cmd, u_app, w_cmd, w_app, om, sat, dh = self.control(t, z, a_true, om)
+                sat_on = sat and self.limits
+                for key, val in (("t", t), ("z", z.copy()), ("dh", dh), ("wc", w_cmd),
+                                 ("wa", w_app), ("uc", u_cmd), ("ua", u_app), ("v", v),
+                                 ("sat", sat)):
+                    rec[key].append(val)
             t1 = (k + 1) * self.step
             sol = solve_ivp(self.rhs, (t, t1), z, method="DOP853", rtol=self.rtol,
                             atol=self.atol, first_step=t1 - t,
-                            args=(a_true, u_app, jr_om, self.window(t), frozen))
+                            args=(a_true, u_app, self.jr * om, self.window(t), sat_on))
             if not sol.success:
                 raise RuntimeError(f"reference integration failed at t = {t}: {sol.message}")
+            nfev += sol.nfev
             z = sol.y[:, -1].copy()
+        return self._result(rec, z, nfev)
+
+    def continuous_rhs(self, t, z):
+        """dz/dt with the control evaluated at (t, z) (the module docstring's continuous mode)."""
+        a_true = self.true_params(t)
+        ref = self.reference(t)
+        # Omega_r of the command itself: one fixed-point pass
+        v0, _ = self.virtual(t, z, a_true, 0.0, ref)
+        om = signed_rotor_sum(self.allocate(v0, z)[3])
+        v, _ = self.virtual(t, z, a_true, om, ref)
+        _, u_app, _, w_app, sat = self.allocate(v, z)
+        return self.rhs(t, z, a_true, u_app, self.jr * signed_rotor_sum(w_app), self.window(t),
+                        sat and self.limits, ref)
+
+    def run_continuous(self, duration: float | None = None, method: str = "RK45",
+                       rtol: float = 1e-6, atol: float = 1e-8):
+        """The loop with the control inside the right-hand side (continuous in time), one
+        solve_ivp call for the whole flight: (final state, nfev, solver status)."""
+        duration = self.duration if duration is None else duration
+        sol = solve_ivp(self.continuous_rhs, (0.0, duration), self.initial_state(),
+                        method=method, rtol=rtol, atol=atol)
+        return sol.y[:, -1], sol.nfev, sol.status
+
+    def _result(self, rec, z, nfev) -> RefResult:
         Z = np.array(rec["z"])
+        XC = Z[:, N_PLANT:self.i_kappa]
         return RefResult(
-            t=np.array(rec["t"]), states=Z[:, :12], estimates=Z[:, I_AHAT:I_AHAT + 4],
-            dhat_bias=Z[:, I_DHAT:I_DHAT + 4], kappa=Z[:, I_KAPPA:I_KAPPA + 8],
+            t=np.array(rec["t"]), states=Z[:, :N_PLANT], controller_states=XC,
+            estimates=np.array([self.ctrl.params(xc) for xc in XC]),
+            dhat_bias=np.array([self.ctrl.bias(xc) for xc in XC]),
+            kappa=Z[:, self.i_kappa:self.i_kappa + 8],
             disturbance_estimate=np.array(rec["dh"]), w_cmd=np.array(rec["wc"]),
             w_app=np.array(rec["wa"]), u_cmd=np.array(rec["uc"]), u_app=np.array(rec["ua"]),
-            final=z,
+            v=np.array(rec["v"]), saturated=np.array(rec["sat"], dtype=bool), final=z,
+            nfev=int(nfev),
         )
 
 
 def simulate_reference(sc, duration: float | None = None, step: float | None = None,
-                       rtol: float = 1e-10, atol: float = 1e-12) -> RefResult:
+                       rtol: float = 1e-10, atol: float = 1e-12, controller=None) -> RefResult:
     """Reference flight of a scenario (``step``: schedule/window sampling, default sc's dt)."""
-    return ReferenceModel(sc, step=step, rtol=rtol, atol=atol).run(duration)
+    return ReferenceModel(sc, step=step, rtol=rtol, atol=atol, controller=controller).run(duration)
