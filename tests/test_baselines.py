@@ -273,3 +273,27 @@ def test_baseline_sections_round_trip():
     back = scenario_from_dict(sc.to_dict())
     assert back == sc
     assert back.smc.lambda_ == (3.0,) * 4 and back.to_dict()["smc"]["lambda"] == [3.0] * 4
+
+
+def test_outside_controller_through_the_interface():
+    """The documented extension route of the reference model: a controller defined here (a PI
+    on z, a PD on the angles, through the nominal inversion) flies without any registration."""
+    from adaptquad.reference_model import Controller, nominal_inversion
+
+    class ToyPI(Controller):
+        n_states = 1  # integral of the z error
+
+        def rhs(self, t, x, xc, ref, sat):
+            return np.array([ref[0][0] - x[2]])
+
+        def command(self, t, x, xc, ref, omega_r):
+            e, e1 = x[2:6] - ref[0], x[8:12] - ref[1]
+            alpha = ref[2] - 4.0 * e - 4.0 * e1
+            alpha[0] += 2.0 * xc[0]
+            return nominal_inversion(self.nom, x, alpha, omega_r)
+
+    sc = _quiet("adaptive", **{"initial.position_m": [0.0, 0.0, 0.5], "estimates.factor": 0.9})
+    r = ReferenceModel(sc, controller=ToyPI, rtol=1e-8, atol=1e-10).run(8.0)
+    assert r.controller_states.shape == (len(r.t), 1)
+    # 10 % mass error: the integrator takes up the missing thrust, z -> 1 m
+    assert abs(r.states[-1, 2] - 1.0) < 0.05 and abs(r.states[0, 2] - 0.5) < 1e-12

@@ -436,6 +436,9 @@ def test_bench_json(capsys):
     assert main(["bench", "--flights", "4", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert isinstance(data, dict) and data
+    # the baseline and the agreement check fly adaptquad.reference_model
+    assert data["agreement_ok"] and data["max_abs_state_diff"] < 1e-6
+    assert data["baseline_flights"] >= 1 and data["baseline_flight_steps_per_s"] > 0
 
 
 def test_bench_text(monkeypatch, capsys):
