@@ -26,7 +26,7 @@ def test_layout_is_derived_and_disjoint():
         regions["scratch"].append(part.SCR)
     for name, fields in regions.items():
         spans = sorted((f.start, f.stop) for f in fields if f.size)
-        for (a0, a1), (b0, _) in zip(spans, spans[1:], strict=False):
+        for (_a0, a1), (b0, _) in zip(spans, spans[1:], strict=False):
             assert a1 <= b0, (name, spans)
     # the common parameters end where the controller's begin, the state where the controller's
     assert layout.N_P_COMMON == max(f.stop for f in regions["params"])
@@ -161,3 +161,23 @@ def test_a_controller_from_outside_the_package_flies(tmp_path, monkeypatch):
     finally:
         controllers._REGISTRY.pop("toy", None)
         sys.modules.pop("toy_ctrl", None)
+
+
+def test_scenario_knows_each_kernel_controllers_gains():
+    from adaptquad.kernels import controllers
+    from adaptquad.scenario import CONTROLLER_GAINS, CONTROLLER_KINDS
+
+    assert set(CONTROLLER_KINDS) <= set(controllers.names())
+    for kind in CONTROLLER_KINDS:
+        assert tuple(controllers.module(kind).GAINS) == CONTROLLER_GAINS[kind], kind
+
+
+def test_tuning_parameters_must_belong_to_the_controller():
+    from adaptquad.errors import ConfigError
+    from adaptquad.scenario import load_scenario
+
+    sc = load_scenario("sim3").replace(**{"controller.kind": "pid",
+                                          "observer.compensate": False})
+    with pytest.raises(ConfigError, match="controller.kind = 'pid' tunes ko, kp, ki, kd"):
+        sc.check_tuning()
+    sc.replace(**{"tuning.parameters": ["kp", "ki.z", "kd"]}).check_tuning()

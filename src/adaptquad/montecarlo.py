@@ -38,7 +38,7 @@ import numpy as np
 from .errors import ConfigError
 from .fileio import json_digest
 from .kernels import names as K
-from .scenario import GAIN_NAMES, OUTPUTS, Scenario, scenario_to_dict, to_toml
+from .scenario import OUTPUTS, Scenario, scenario_to_dict, to_toml
 from .uncertainty import STREAM_STUDY, draw, sample_rows, value_columns
 
 __all__ = ["GainSet", "load_gain_set", "Study", "run_study", "summarise", "write_study", "combine",
@@ -63,10 +63,11 @@ class GainSet:
 
 
 def _gain_names() -> set[str]:
+    from .scenario import CONTROLLER_GAINS
     from .simulate import DESIGN_PARAMETERS
 
-    return (set(GAIN_NAMES) | {f"{g}.{o}" for g in GAIN_NAMES for o in OUTPUTS}
-            | set(DESIGN_PARAMETERS))
+    names = {g for gains in CONTROLLER_GAINS.values() for g in gains}
+    return names | {f"{g}.{o}" for g in names for o in OUTPUTS} | set(DESIGN_PARAMETERS)
 
 
 def _check_gains(field_name: str, gains: dict) -> tuple:
@@ -76,9 +77,11 @@ def _check_gains(field_name: str, gains: dict) -> tuple:
     out = []
     for k, v in gains.items():
         if k not in allowed:
-            raise ConfigError(f"{field_name}: {k}", v, "unknown gain; allowed: lambda, gamma1, "
-                              "k_d, gamma2, gain.output (e.g. gamma1.phi), observer.pole, "
-                              "observer.model, adaptation.antiwindup")
+            raise ConfigError(f"{field_name}: {k}", v, "unknown gain; allowed: the controller's "
+                              "gains (adaptive: lambda, gamma1, k_d, gamma2; pid: ko, kp, ki, "
+                              "kd; lqr: q_pos, q_vel, r; smc: lambda, k, eta, phi), gain.output "
+                              "(e.g. gamma1.phi), observer.pole, observer.model, "
+                              "adaptation.antiwindup")
         vals = v if isinstance(v, list) else [v]
         if len(vals) == 4 and "." not in k:
             for i, x in enumerate(vals):
@@ -122,8 +125,10 @@ def load_gain_set(path: str | Path, label: str | None = None) -> GainSet:
 
 def scenario_gain_set(sc: Scenario) -> GainSet:
     """The scenario's own gains (one entry per channel), labelled ``scenario``."""
-    return GainSet("scenario", _check_gains("gains", sc.gains.as_dict()),
-                   source=f"{sc.name} [gains]")
+    kind = sc.controller.kind
+    section = "gains" if kind == "adaptive" else kind
+    return GainSet("scenario", _check_gains(section, sc.controller_gains()),
+                   source=f"{sc.name} [{section}]")
 
 
 # ------------------------------------------------------------------------------ statistics

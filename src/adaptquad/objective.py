@@ -166,6 +166,7 @@ def tune_scenario(sc: Scenario, out_dir: str | Path | None = None, *, workers: i
     from .parallel import make_executor
     from .tuning import run_tuning
 
+    sc.check_tuning()
     check_tuning_memory(sc, workers)
     spec = tuning_spec(sc)
     objective = ScenarioObjective(sc)

@@ -215,7 +215,9 @@ def flight_metrics(result, windows: dict[str, tuple[float, float]] | None = None
     index = {"form": sc.cost.form, "j": _f(scenario_index(S[None, :], sc, tc)[0]),
              "tracking_terms": {k: _f(ti[k][0]) for k in ("track", "settle", "limits",
                                                           "energy", "penalty")}}
-    ahat = S[K.S_Y + KA.Y_AHAT:K.S_Y + KA.Y_AHAT + 4]
+    # the final estimates (a baseline knows the nominal model only)
+    ahat = (S[K.S_Y + KA.Y_AHAT:K.S_Y + KA.Y_AHAT + 4] if sc.controller.kind == "adaptive"
+            else sc.initial_estimates)
     a_true = result.true_params[-1] if len(result.t) else sc.true_params
     observer = None
     if sc.observer.enabled:

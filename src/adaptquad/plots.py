@@ -71,6 +71,22 @@ def plot_tracking(result, fig: Figure | None = None) -> Figure:
     return fig
 
 
+def plot_outputs_overlay(runs, fig: Figure | None = None) -> Figure:
+    """z, phi, theta, psi of several flights of one scenario overlaid with the reference;
+    ``runs`` = [(label, SimResult), ...] (e.g. one per controller)."""
+    fig, axes = _grid(fig, 2, 2)
+    first = runs[0][1]
+    qd = first.reference * _OUT_SCALE
+    for i, ax in enumerate(axes):
+        ax.plot(first.t, qd[:, i], "k--", lw=1.2, label="reference")
+        for j, (label, r) in enumerate(runs):
+            ax.plot(r.t, r.outputs[:, i] * _OUT_SCALE[i], color=f"C{j}", lw=1.1, label=label)
+        _time_axis(ax, _OUT_LABELS[i])
+    axes[0].legend(loc="best", fontsize=7)
+    _title(fig, first, "Controllers compared")
+    return fig
+
+
 def plot_estimates(result, *more_results, labels=None, fig: Figure | None = None) -> Figure:
     """Fig. 3: estimates a_hat = [m, Ixx, Iyy, Izz] against the true values over time.
 

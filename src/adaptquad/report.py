@@ -158,7 +158,7 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Budget | None,
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)
     budget = budget or (QUICK_BUDGET if quick else PAPER_BUDGET)
-    bar = _Progress(total=9 + 2 * len(settings), enabled=progress)
+    bar = _Progress(total=10 + 2 * len(settings), enabled=progress)
     started = time.time()
     sections: list[str] = []
     try:
@@ -249,6 +249,8 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Budget | None,
         bar.step("robustness")
         sections.append(_tuning_section(out, figdir, budget))
         bar.step("tuning beyond the paper")
+        sections.append(_controllers_section(out, figdir, budget))
+        bar.step("controllers")
         plots.save_figure(plots.plot_tracking(r3p), figdir / "sim3_paper_gains_outputs.png")
         plots.save_figure(plots.plot_rotors(r3p), figdir / "sim3_paper_gains_rotors.png")
         bar.step("figures")
@@ -377,6 +379,124 @@ def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
               "disturbance amplitude ask for more upward acceleration than the rotors can give "
               "at 279 rad/s, and z cannot stay within 1 cm (docs/tuning.md).", "",
               "![history](figures/tuning_history.png)"]
+    return "\n".join(lines)
+
+
+# the controllers compared on sims 1-3 (label, overrides); the baselines fly their documented
+# hand gains (docs/controllers.md) without composite control, which is the adaptive one's
+CONTROLLERS = (
+    ("adaptive (paper)", {}),
+    ("adaptive, adaptation off", {"adaptation.enabled": False}),
+    ("PID", {"controller.kind": "pid", "observer.compensate": False}),
+    ("LQR", {"controller.kind": "lqr", "observer.compensate": False}),
+    ("SMC", {"controller.kind": "smc", "observer.compensate": False}),
+)
+
+
+# each baseline's robust-tuning space on sim3-uncertain (log scale): its gains, and the rotor
+# desaturation choice the adaptive controller's space also has
+BASELINE_SPACES = {
+    "pid": (["ko", "kp", "ki", "kd", "rotors.priority"],
+            [0.1, 0.1, 0.01, 0.001, 0.0], [50.0, 200.0, 100.0, 10.0, 1.0]),
+    "lqr": (["q_pos.z", "q_pos.phi", "q_pos.theta", "q_pos.psi", "q_vel.z", "q_vel.phi",
+             "q_vel.theta", "q_vel.psi", "rotors.priority"],
+            [1e-4] * 4 + [1e-6] * 4 + [0.0], [1e4] * 4 + [1e3] * 4 + [1.0]),
+    "smc": (["lambda", "k", "eta", "phi", "rotors.priority"],
+            [0.1, 0.01, 0.01, 0.01, 0.0], [50.0, 50.0, 50.0, 5.0, 1.0]),
+}
+
+
+def baseline_tuning_scenario(base, kind: str):
+    """``base`` (a tuning scenario of the adaptive controller) for baseline ``kind``: its own
+    search space (:data:`BASELINE_SPACES`), the same method, budget and samples."""
+    names, lo, hi = BASELINE_SPACES[kind]
+    scale = ["linear" if "." in n and n.split(".")[0] == "rotors" else "log" for n in names]
+    return base.replace(**{"controller.kind": kind, "observer.compensate": False,
+                           "tuning.parameters": names, "tuning.scale": scale,
+                           "tuning.lower": lo, "tuning.upper": hi})
+
+
+def _controllers_tuned(out: Path, budget: Budget) -> list[str]:
+    """Each controller tuned on sim3-uncertain with the same method, budget and samples as the
+    adaptive one of the tuning section, validated on the same held-out samples."""
+    from .robust import describe, tune_robust
+
+    base = _load("sim3-uncertain").replace(**{
+        "tuning.budget": budget.tune_budget, "tuning.validation_samples": budget.tune_validation,
+        "tuning.rescore_top": budget.tune_rescore[0],
+        "tuning.rescore_samples": budget.tune_rescore[1]})
+    t = base.tuning
+    lines = ["", "### Each controller tuned the same way", "",
+             f"`adaptquad tune sim3-uncertain` with method {t.method}, {t.budget} flights, "
+             f"{t.samples} training samples, validated on {t.validation_samples} held-out "
+             "samples (the same for every row): the adaptive controller over its space, each "
+             "baseline over its gains and the rotor desaturation choice (log scale; "
+             "`report.BASELINE_SPACES`). Validated mean J of the tracking index, CVaR95, "
+             "success (completed and settled), divergences.", "",
+             "| controller | validated mean J | CVaR95 | success | diverged | tuned |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    scores = {}
+    for kind in ("adaptive", "pid", "lqr", "smc"):
+        sc = base if kind == "adaptive" else baseline_tuning_scenario(base, kind)
+        r = tune_robust(sc, out / "controllers" / "tuned" / kind)
+        ch = r["validation"]["chosen"]
+        scores[kind] = ch["mean"]
+        lines.append(f"| {kind} | {_fmt(ch['mean'])} | {_fmt(ch['cvar95'])} | "
+                     f"{100 * ch['success_rate']:.1f} % | {ch['diverged']} | "
+                     f"{describe(ch['gains'])} |")
+    order = sorted(scores, key=scores.get)
+    verdict = ("the adaptive controller scores best" if order[0] == "adaptive" else
+               f"the adaptive controller loses: {order[0]} scores best "
+               f"({_fmt(scores[order[0]])} against {_fmt(scores['adaptive'])})")
+    lines += ["", f"Ranking by validated mean J: {', '.join(order)}; {verdict}."]
+    return lines
+
+
+def _controllers_section(out: Path, figdir: Path, budget: Budget) -> str:
+    """Sims 1-3 flown with every controller on the same plant, limits and index: a table of
+    settling times, RMS errors, SIVCL, LRC and J, and one figure of the outputs per sim."""
+    from . import plots
+    from .simulate import simulate
+
+    lines = ["## The adaptive controller against the baselines", "",
+             "Sims 1-3 as above, each flown by the paper's adaptive controller (its scenario "
+             "gains), the same controller with adaptation off, and the three baselines of "
+             "docs/controllers.md (cascaded PID, LQR on the hover linearisation, sliding mode "
+             "with a boundary layer) with their documented hand gains (pole placement on the "
+             "linearisation, not tuned). All fly the same plant, allocation, rotor limits and "
+             "index; the baselines know the nominal model a_n (the initial estimates) and run "
+             "without composite control (the observer's compensation belongs to the adaptive "
+             "controller). J is each scenario's index (sim1, sim2: the tracking form; sim3: the "
+             "paper's eq. 31). Settling times and RMS errors of z [m] and phi [rad].", "",
+             "| sim | controller | status | z settling [s] | phi settling [s] | z RMS [m] | "
+             "phi RMS [rad] | SIVCL | LRC [rad^2/s] | J |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    best: dict[str, tuple[str, float]] = {}
+    for sim in ("sim1", "sim2", "sim3"):
+        base = _load(sim)
+        runs = []
+        for label, over in CONTROLLERS:
+            r = simulate(base.replace(**over))
+            slug = label.split(" (")[0].replace(",", "").replace(" ", "-").lower()
+            m = _flight(r, out / "controllers" / sim / slug, "reproduce")
+            runs.append((label, r))
+            o = m["outputs"]
+            lrc = sum(x for x in m["rotors"]["integral_w2"] if x is not None)
+            j = m["index"]["j"]
+            lines.append(f"| {sim} | {label} | {m['status']} | "
+                         f"{_fmt(o['z']['settling_time_s'])} | "
+                         f"{_fmt(o['phi']['settling_time_s'])} | {_fmt(o['z']['rms_error'])} | "
+                         f"{_fmt(o['phi']['rms_error'])} | {_fmt(m['cost']['sivcl'])} | "
+                         f"{_fmt(lrc)} | {_fmt(j)} |")
+            if j is not None and (sim not in best or j < best[sim][1]):
+                best[sim] = (label, j)
+        plots.save_figure(plots.plot_outputs_overlay(runs), figdir / f"controllers_{sim}.png")
+    lines += ["", "Lowest J per simulation: " + "; ".join(
+        f"{sim}: {lab} ({_fmt(j)})" for sim, (lab, j) in best.items()) + ". Where a baseline "
+        "scores lower than the adaptive controller, the adaptive controller loses on that "
+        "scenario's index with these gains; the figures `figures/controllers_sim1.png` ... "
+        "overlay the outputs."]
+    lines += _controllers_tuned(out, budget)
     return "\n".join(lines)
 
 

@@ -183,6 +183,7 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
     from .parallel import make_executor
     from .results import write_json
 
+    sc.check_tuning()
     t = sc.tuning
     space = space_of(sc)
     spec = _spec(sc)
@@ -342,7 +343,8 @@ def validate_candidates(sc: Scenario, space, X: np.ndarray, train, rescore=None,
     t = sc.tuning
     sets = [mc.GainSet(f"candidate {r + 1}", tuple(zip(space.names, x.tolist(), strict=True)))
             for r, x in enumerate(X)]
-    sets.append(mc.GainSet("paper row 1", tuple(PAPER_ROW1.items()), "Table 2, row 1"))
+    if sc.controller.kind == "adaptive":  # (the paper's gains are the adaptive controller's)
+        sets.append(mc.GainSet("paper row 1", tuple(PAPER_ROW1.items()), "Table 2, row 1"))
     n = t.validation_samples if sc.uncertainty.active else 1
     st = _study(sc, n, sets, workers, dask)
     summary = mc.summarise(st)

@@ -35,6 +35,10 @@ SETTLING_MODES = ("relative", "absolute")
 COST_FORMS = ("tracking", "paper")
 TUNING_METHODS = ("cmaes", "de", "spso", "random", "paper-pso")
 GAIN_NAMES = ("lambda", "gamma1", "k_d", "gamma2")
+# the tunable gains of each controller kind (the kernel modules' GAINS; tests check they agree)
+CONTROLLER_GAINS = {"adaptive": GAIN_NAMES, "pid": ("ko", "kp", "ki", "kd"),
+                    "lqr": ("q_pos", "q_vel", "r"), "smc": ("lambda", "k", "eta", "phi")}
+DESIGN_NAMES = ("observer.pole", "observer.model", "adaptation.antiwindup", "rotors.priority")
 MAX_STEPS = 1e8  # integration steps per flight (28 h of flight at 1 ms)
 MAX_SUBREGIONS = 100_000
 # Bounds that keep J (eq. 31) and the swarm's arithmetic finite: with weights <= MAX_WEIGHT and
@@ -449,6 +453,94 @@ class Adaptation:
         object.__setattr__(self, "projection_hi", hi)
 
 
+CONTROLLER_KINDS = ("adaptive", "pid", "lqr", "smc")
+PID_ANTIWINDUP = ("freeze", "none")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Which control law flies (docs/controllers.md): the paper's adaptive controller
+    (``[gains]``, ``[adaptation]``) or a baseline with its own section ``[pid]``, ``[lqr]``,
+    ``[smc]``. The baselines use the nominal model a_n = the initial estimates."""
+
+    kind: str = "adaptive"
+
+    def __post_init__(self):
+        _choice("controller.kind", self.kind, CONTROLLER_KINDS)
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Cascaded PID per output: rate set point r = q_d_dot + ko (q_d - q), then PID on the rate
+    error with the derivative filtered (time constant tau_d) and the integrator frozen while a
+    rotor is saturated (``antiwindup = "freeze"``). Defaults: docs/controllers.md."""
+
+    ko: tuple = (2.0, 6.0, 6.0, 2.0)
+    kp: tuple = (6.0, 20.0, 20.0, 4.0)
+    ki: tuple = (4.0, 10.0, 10.0, 1.0)
+    kd: tuple = (0.0, 0.2, 0.2, 0.0)
+    tau_d: float = 0.02
+    antiwindup: str = "freeze"
+
+    def __post_init__(self):
+        object.__setattr__(self, "ko", _vec4("pid.ko", self.ko, positive=True))
+        object.__setattr__(self, "kp", _vec4("pid.kp", self.kp, positive=True))
+        object.__setattr__(self, "ki", _vec4("pid.ki", self.ki, nonneg=True))
+        object.__setattr__(self, "kd", _vec4("pid.kd", self.kd, nonneg=True))
+        tau = check_finite("pid.tau_d", self.tau_d)
+        if tau <= 0.0:
+            raise ConfigError("pid.tau_d", self.tau_d, "must be > 0 s (derivative filter)")
+        object.__setattr__(self, "tau_d", tau)
+        _choice("pid.antiwindup", self.antiwindup, PID_ANTIWINDUP)
+
+    def as_dict(self) -> dict:
+        """Tunable gain name -> list of 4."""
+        return {n: list(getattr(self, n)) for n in ("ko", "kp", "ki", "kd")}
+
+
+@dataclass(frozen=True)
+class LQRWeights:
+    """LQR on the hover linearisation: Q = diag(q_pos, q_vel) on the errors of q and q_dot,
+    R = diag(r) on v (N, N m). Defaults: double poles at -[3, 6, 6, 2] rad/s with Table 1's
+    a = [m, Ixx, Iyy, Izz] as a_n: q_pos = r (a w^2)^2, q_vel = 2 r a^2 w^2 (docs/controllers.md).
+    """
+
+    q_pos: tuple = (34.2225, 0.0729, 0.0729, 0.002704)
+    q_vel: tuple = (7.605, 0.00405, 0.00405, 0.001352)
+    r: tuple = (1.0, 1.0, 1.0, 1.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "q_pos", _vec4("lqr.q_pos", self.q_pos, positive=True))
+        object.__setattr__(self, "q_vel", _vec4("lqr.q_vel", self.q_vel, nonneg=True))
+        object.__setattr__(self, "r", _vec4("lqr.r", self.r, positive=True))
+
+    def as_dict(self) -> dict:
+        """Tunable weight name -> list of 4."""
+        return {n: list(getattr(self, n)) for n in ("q_pos", "q_vel", "r")}
+
+
+@dataclass(frozen=True)
+class SMCGains:
+    """Sliding mode with a boundary layer: sigma = e_dot + lambda e, alpha = q_d_ddot -
+    lambda e_dot - k sigma - eta sat(sigma / phi). Defaults: docs/controllers.md."""
+
+    lambda_: tuple = (2.0, 6.0, 6.0, 2.0)
+    k: tuple = (4.0, 6.0, 6.0, 2.0)
+    eta: tuple = (2.0, 5.0, 5.0, 1.0)
+    phi: tuple = (0.5, 0.5, 0.5, 0.5)
+
+    def __post_init__(self):
+        object.__setattr__(self, "lambda_", _vec4("smc.lambda", self.lambda_, positive=True))
+        object.__setattr__(self, "k", _vec4("smc.k", self.k, nonneg=True))
+        object.__setattr__(self, "eta", _vec4("smc.eta", self.eta, nonneg=True))
+        object.__setattr__(self, "phi", _vec4("smc.phi", self.phi, positive=True))
+
+    def as_dict(self) -> dict:
+        """Tunable gain name -> list of 4."""
+        return {"lambda": list(self.lambda_), "k": list(self.k), "eta": list(self.eta),
+                "phi": list(self.phi)}
+
+
 @dataclass(frozen=True)
 class Cost:
     """Performance index. ``form = "paper"``: J = SIVCL + SST + SLRS (eqs. 26-31), weights a, b,
@@ -579,15 +671,16 @@ class Tuning:
         params = self.parameters
         if not isinstance(params, list | tuple) or not params:
             raise ConfigError("tuning.parameters", params, "must be a non-empty list of names")
-        allowed = [f"{g}" for g in GAIN_NAMES] + [f"{g}.{i}" for g in GAIN_NAMES for i in OUTPUTS]
-        allowed += ["observer.pole", "observer.model", "adaptation.antiwindup",
-                    "rotors.priority"]
+        gains = sorted({g for names in CONTROLLER_GAINS.values() for g in names})
+        allowed = gains + [f"{g}.{i}" for g in gains for i in OUTPUTS] + list(DESIGN_NAMES)
         for p in params:
             if p not in allowed:
                 raise ConfigError("tuning.parameters", p,
-                                  "each must be a gain name (lambda, gamma1, k_d, gamma2), "
-                                  "gain.output (e.g. gamma1.phi), observer.pole, "
-                                  "observer.model, adaptation.antiwindup or rotors.priority")
+                                  "each must be a gain of the controller (adaptive: lambda, "
+                                  "gamma1, k_d, gamma2; pid: ko, kp, ki, kd; lqr: q_pos, q_vel, "
+                                  "r; smc: lambda, k, eta, phi), gain.output (e.g. gamma1.phi), "
+                                  "observer.pole, observer.model, adaptation.antiwindup or "
+                                  "rotors.priority")
         claimed: dict = {}
         for p in params:
             gain, _, out = p.partition(".")
@@ -705,6 +798,10 @@ class Scenario:
     disturbance: Disturbance = field(default_factory=Disturbance)
     observer: Observer = field(default_factory=Observer)
     adaptation: Adaptation = field(default_factory=Adaptation)
+    controller: Controller = field(default_factory=Controller)
+    pid: PIDGains = field(default_factory=PIDGains)
+    lqr: LQRWeights = field(default_factory=LQRWeights)
+    smc: SMCGains = field(default_factory=SMCGains)
     cost: Cost = field(default_factory=Cost)
     limits: Limits = field(default_factory=Limits)
     tuning: Tuning = field(default_factory=Tuning)
@@ -774,10 +871,39 @@ class Scenario:
                 raise ConfigError("observer.poles", list(self.observer.poles),
                                   "the observer gains they give overflow; choose poles closer "
                                   "to 0")
+        kind = self.controller.kind
+        if kind != "adaptive" and self.observer.enabled and self.observer.compensate:
+            raise ConfigError("observer.compensate", True,
+                              f"composite control (eq. 54) is implemented for controller.kind "
+                              f"= 'adaptive' only, not {kind!r}; set observer.compensate = "
+                              "false (the observer then only estimates d)")
         if dist.enabled and dist.t_on_s >= d:
             raise ConfigError("disturbance.t_on_s", dist.t_on_s,
                               f"must be < simulation.duration_s = {d} s when the disturbance is "
                               "enabled (it would never act)")
+
+    def controller_gains(self) -> dict:
+        """The gains of the scenario's controller kind: name -> list of 4 (``[gains]`` for
+        "adaptive", else the kind's own section)."""
+        kind = self.controller.kind
+        return (self.gains if kind == "adaptive" else getattr(self, kind)).as_dict()
+
+    def check_tuning(self) -> None:
+        """Refuse (ConfigError) ``tuning.parameters`` that the controller kind does not have
+        (checked when tuning starts: a scenario that only flies may keep the defaults)."""
+        kind = self.controller.kind
+        own = CONTROLLER_GAINS.get(kind, ())
+        for p in self.tuning.parameters:
+            if p in DESIGN_NAMES:
+                if p == "adaptation.antiwindup" and kind != "adaptive":
+                    raise ConfigError("tuning.parameters", p, f"adaptation.antiwindup is the "
+                                      f"adaptive controller's, not controller.kind = {kind!r}'s")
+                continue
+            if p.partition(".")[0] not in own:
+                raise ConfigError("tuning.parameters", p,
+                                  f"controller.kind = {kind!r} tunes {', '.join(own)} (or "
+                                  "gain.output); set tuning.parameters, tuning.lower and "
+                                  "tuning.upper for it")
 
     # Derived quantities ---------------------------------------------------------------------
     @property
@@ -811,6 +937,10 @@ _SECTIONS = {
     "disturbance": Disturbance,
     "observer": Observer,
     "adaptation": Adaptation,
+    "controller": Controller,
+    "pid": PIDGains,
+    "lqr": LQRWeights,
+    "smc": SMCGains,
     "cost": Cost,
     "limits": Limits,
     "tuning": Tuning,
@@ -819,7 +949,7 @@ _SECTIONS = {
 
 
 def _file_key(cls, name: str) -> str:
-    return "lambda" if (cls is Gains and name == "lambda_") else name
+    return "lambda" if (cls in (Gains, SMCGains) and name == "lambda_") else name
 
 
 def _section_from_mapping(cls, data: Any, where: str):

@@ -257,8 +257,8 @@ class SimResult:
     scenario: Scenario
     t: np.ndarray
     states: np.ndarray  # (n, 12)
-    estimates: np.ndarray  # (n, 4) a_hat
-    dhat_bias: np.ndarray  # (n, 4) D_hat of eq. 24
+    estimates: np.ndarray  # (n, 4) a_hat (the nominal a_n for a controller without estimates)
+    dhat_bias: np.ndarray  # (n, 4) D_hat of eq. 24 (0 for the baselines)
     kappa: np.ndarray  # (n, 8)
     chi: np.ndarray  # (n, 8)
     reference: np.ndarray  # (n, 4)
@@ -270,11 +270,13 @@ class SimResult:
     disturbance: np.ndarray  # (n, 4) true d
     disturbance_estimate: np.ndarray  # (n, 4) d_hat
     true_params: np.ndarray  # (n, 4)
-    s: np.ndarray  # (n, 4)
-    lyapunov: np.ndarray  # (n,)
+    s: np.ndarray  # (n, 4) s = e_dot + Lambda e (adaptive), sigma (smc), NaN otherwise
+    lyapunov: np.ndarray  # (n,) V of eq. 13 (adaptive), NaN otherwise
     saturated: np.ndarray  # (n,) bool
     summary: Summary = field(repr=False, default=None)
     control_period_s: float = 1e-3
+    controller_states: np.ndarray | None = None  # (n, n_c) the controller's continuous states
+    controller_record: dict = field(default_factory=dict)  # its own named record arrays
 
     @property
     def status(self) -> str:
@@ -394,7 +396,8 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
         disturbance=ch(K.R_DIST).copy(),
         disturbance_estimate=ch(K.R_DHAT).copy(),
         true_params=ch(K.R_A_TRUE).copy(),
-        **ctrl.results(y, r),
+        controller_states=y[:, K.N_Y_COMMON:].copy(),
+        **ctrl.results(y, r, P),
         saturated=r[:, K.R_SAT] > 0.5,
         summary=Summary(S, sim.duration_s),
         control_period_s=sim.control_period_s,

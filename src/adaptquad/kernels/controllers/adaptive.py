@@ -264,9 +264,9 @@ def fill(P, sc) -> None:
     P[..., P_MAX_EST] = sc.limits.max_estimate_factor
 
 
-def results(y, r) -> dict:
-    """Named arrays of this controller from the recorded state ``y`` (n, N_Y) and record rows
-    ``r`` (n, N_R)."""
+def results(y, r, p) -> dict:
+    """Named arrays of this controller for :class:`adaptquad.simulate.SimResult`, from the
+    recorded state ``y`` (n, N_Y), the record rows ``r`` (n, N_R) and the parameter row ``p``."""
     return {"estimates": y[:, ST.slice("a_hat")].copy(),
             "dhat_bias": y[:, ST.slice("d_hat")].copy(),
             "s": r[:, REC.slice("s")].copy(),

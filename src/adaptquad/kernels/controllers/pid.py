@@ -16,10 +16,11 @@ and the nominal inversion of eq. 6 (a_n the nominal model, Jr Omega_r measured):
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from ..layout import DY, ST_OK, YT, Y, controller_layout, get, par, put
-from ..plant import P_LIMITS_ON, invert_nominal, nominal
+from ..plant import P_LIMITS_ON, P_NOMINAL, invert_nominal, nominal
 
 NAME = "pid"
 LAYOUT = controller_layout(
@@ -79,9 +80,10 @@ def _alpha(B, ln, i, qd, qd1, qd2, tau):
 @njit(**_INL)
 def command(B, ln, qd, qd1, qd2):
     start = get(B, _STARTED, ln) == 0.0
-    for i in range(4):  # f(0) = eps(0): no derivative kick
-        f = get(B, Y + Y_FILT + i, ln)
-        put(B, Y + Y_FILT + i, ln, _eps(B, ln, Y, i, qd, qd1) if start else f)
+    for i in range(4):  # f(0) = eps(0): no derivative kick (the stage input YT equals Y here)
+        f = _eps(B, ln, Y, i, qd, qd1) if start else get(B, Y + Y_FILT + i, ln)
+        put(B, Y + Y_FILT + i, ln, f)
+        put(B, YT + Y_FILT + i, ln, f)
     put(B, _STARTED, ln, 1.0)
     tau = par(B, P_TAU, ln)
     return invert_nominal(B, ln, _alpha(B, ln, 0, qd, qd1, qd2, tau),
@@ -151,6 +153,10 @@ def fill(P, sc) -> None:
     P[..., P_AW] = ANTIWINDUP[g.antiwindup]
 
 
-def results(y, r) -> dict:
-    return {"integral": y[:, ST.slice("integral")].copy(),
-            "rate_error": r[:, REC.slice("eps")].copy()}
+def results(y, r, p) -> dict:
+    n = len(y)
+    return {"estimates": np.tile(p[P_NOMINAL:P_NOMINAL + 4], (n, 1)),
+            "dhat_bias": np.zeros((n, 4)), "s": np.full((n, 4), np.nan),
+            "lyapunov": np.full(n, np.nan),
+            "controller_record": {"integral": y[:, ST.slice("integral")].copy(),
+                                  "rate_error": r[:, REC.slice("eps")].copy()}}

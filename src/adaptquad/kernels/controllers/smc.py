@@ -10,10 +10,11 @@ sigma_dot = -k sigma - eta sign(sigma) outside the layer: it reaches |sigma| = p
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from ..layout import ST_OK, Y, controller_layout, get, par, put
-from ..plant import invert_nominal, nominal
+from ..plant import P_NOMINAL, invert_nominal, nominal
 
 NAME = "smc"
 LAYOUT = controller_layout(
@@ -105,5 +106,8 @@ def fill(P, sc) -> None:
     P[..., PAR.slice("phi")] = g.phi
 
 
-def results(y, r) -> dict:
-    return {"sigma": r[:, REC.slice("sigma")].copy()}
+def results(y, r, p) -> dict:
+    n = len(y)
+    return {"estimates": np.tile(p[P_NOMINAL:P_NOMINAL + 4], (n, 1)),
+            "dhat_bias": np.zeros((n, 4)), "s": r[:, REC.slice("sigma")].copy(),
+            "lyapunov": np.full(n, np.nan)}
