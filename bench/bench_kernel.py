@@ -22,7 +22,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--verbose", action="store_true", help="progress on stdout")
     a = ap.parse_args(argv)
-    d = run_bench(n_flights=a.flights, as_json=a.json, seed=a.seed,
+    d = run_bench(n_flights=a.flights, seed=a.seed,
                   baseline_flights=a.baseline_flights, duration_s=a.duration,
                   repeats=a.repeats, verbose=a.verbose)
     print(json.dumps(d, indent=1) if a.json else format_report(d))

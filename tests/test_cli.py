@@ -339,19 +339,6 @@ def test_write_flight_refuses_to_overwrite_and_writes_figures(tmp_path, monkeypa
     write_flight(r, d, force=True)
 
 
-def test_write_flight_without_plots_warns(tmp_path, monkeypatch):
-    from adaptquad.results import write_flight
-    from adaptquad.scenario import apply_overrides
-    from adaptquad.simulate import simulate
-
-    monkeypatch.setitem(sys.modules, "adaptquad.plots", types.SimpleNamespace())
-    warnings: list[str] = []
-    r = simulate(apply_overrides(load_scenario("hover"), {"simulation.duration_s": 0.2}))
-    d = write_flight(r, tmp_path / "f", warn=warnings.append)
-    assert len(warnings) == 1 and "figures" in warnings[0]
-    assert not list(d.glob("*.png"))
-
-
 # --------------------------------------------------------------- tune / reproduce / bench
 TINY_TUNE = ["--set", "simulation.duration_s=0.5", "--subregions", "1", "--particles", "2",
              "--iterations", "1", "--seed", "3"]
@@ -443,18 +430,19 @@ def test_bench_text(monkeypatch, capsys):
 
     seen = {}
 
-    def fake(n_flights=256, as_json=False):
-        seen.update(n_flights=n_flights, as_json=as_json)
+    def fake(n_flights=256):
+        seen.update(n_flights=n_flights)
         return {"n_flights": n_flights, "flight_steps_per_s": 1.0e6}
 
     monkeypatch.setattr(adaptquad.bench, "run_bench", fake)
-    monkeypatch.setattr(adaptquad.bench, "format_report", lambda d: f"flights {d['n_flights']}\n",
-                        raising=False)
+    monkeypatch.setattr(adaptquad.bench, "format_report", lambda d: f"flights {d['n_flights']}\n")
     assert main(["bench", "--flights", "7"]) == 0
-    assert seen == {"n_flights": 7, "as_json": False}
+    assert seen == {"n_flights": 7}
     assert capsys.readouterr().out.strip() == "flights 7"
+    assert main(["bench", "--flights", "7", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"n_flights": 7, "flight_steps_per_s": 1.0e6}
     assert main(["-q", "bench", "--flights", "7", "--json"]) == 0
-    assert seen["as_json"] is True and capsys.readouterr().out == ""
+    assert capsys.readouterr().out == ""
 
 
 @pytest.mark.slow

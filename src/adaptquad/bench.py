@@ -375,7 +375,7 @@ def check_bench_memory(n_flights: int, field: str = "n_flights") -> None:
     check(bench_bytes(n_flights), field, n_flights, "benchmark fewer flights")
 
 
-def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
+def run_bench(n_flights: int = 512, seed: int = 0,
               baseline_flights: int = 3, duration_s: float | None = None,
               repeats: int = 5, n_flights_1thread: int | None = 64,
               agreement_duration_s: float = 2.0, verbose: bool = False) -> dict:
@@ -386,9 +386,7 @@ def run_bench(n_flights: int = 512, as_json: bool = False, seed: int = 0,
     ``duration_s`` None: the scenario's 15 s. ``n_flights_1thread``: flights of the one-thread
     run (a throughput per flight-step does not depend on the batch size on one thread; None:
     ``n_flights``). ``agreement_duration_s``: the span of the tight piecewise reference check.
-    ``as_json`` only keeps the dict JSON-serialisable (it always is); the CLI prints it.
     """
-    del as_json  # the dict is plain JSON either way
     check_bench_memory(n_flights)
     t_start = time.perf_counter()
 

@@ -372,19 +372,15 @@ def _cmd_bench(args, con: _Console, argv: list[str]) -> int:
         raise ConfigError("--flights", args.flights, "must be an integer >= 1")
     from . import bench
 
-    if args.flights is not None and hasattr(bench, "check_bench_memory"):
-        bench.check_bench_memory(args.flights, "--flights")
-    kwargs: dict[str, Any] = {"as_json": args.json}
+    kwargs: dict[str, Any] = {}
     if args.flights is not None:
+        bench.check_bench_memory(args.flights, "--flights")
         kwargs["n_flights"] = args.flights
     data = bench.run_bench(**kwargs)
     if args.json:
         con.out(json.dumps(data, indent=2, default=str))
-    elif hasattr(bench, "format_report"):
-        con.out(bench.format_report(data).rstrip("\n"))
     else:
-        for k, v in data.items():
-            con.out(f"{k}: {v}")
+        con.out(bench.format_report(data).rstrip("\n"))
     return 0
 
 
@@ -567,12 +563,6 @@ def main(argv: list[str] | None = None) -> int:
     except AdaptquadError as exc:  # ConfigError, ResultExistsError, ...
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    except ModuleNotFoundError as exc:
-        if not (exc.name or "").startswith("adaptquad"):
-            raise
-        print(f"{PROG}: error: the '{args.command}' command needs {exc.name}, which is not "
-              "available in this installation", file=sys.stderr)
-        return 1
     except KeyboardInterrupt as exc:
         why = f" ({exc.args[0]})" if isinstance(exc, _Terminated) and exc.args else ""
         print(f"{PROG}: interrupted{why}; results written so far are kept and a rerun resumes "

@@ -65,7 +65,7 @@ class ScenarioObjective:
         self.n_evaluations += P.shape[0]
         from .simulate import Summary
 
-        return Summary(S, self.scenario.simulation.duration_s)
+        return Summary(S)
 
     @np.errstate(all="ignore")
     def __call__(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:

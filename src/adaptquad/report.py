@@ -8,7 +8,6 @@ its results as it finishes; running again on the same folder resumes the tuning 
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -562,7 +561,3 @@ def _report_text(sections: list[str], budget: Budget, elapsed: float) -> str:
             f"Wall time: {elapsed:.0f} s. Tuning budget: {budget}.", ""]
     return "\n".join(head) + "\n" + "\n\n".join(sections) + "\n"
 
-
-def load_json(path: Path) -> dict:
-    """Read a JSON file written by adaptquad."""
-    return json.loads(Path(path).read_text())

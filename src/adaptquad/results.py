@@ -13,7 +13,7 @@ A flight folder holds
 ``trajectory.npz``
     every array of the :class:`~adaptquad.simulate.SimResult` under its attribute name;
 ``*.png``
-    the figures of :func:`adaptquad.plots.standard_figures`, when that module is available;
+    the figures of :func:`adaptquad.plots.standard_figures`;
 ``provenance.json``
     package, Python, NumPy and Numba versions, command line, scenario name, seed, start and end
     time (ISO 8601), host name and CPU.
@@ -26,7 +26,6 @@ run's folder is replaced by a rerun, and nothing else is overwritten.
 
 from __future__ import annotations
 
-import importlib
 import json
 import math
 import os
@@ -163,13 +162,10 @@ def provenance(*, command: Sequence[str] | str | None = None, scenario: str | No
                seed: int | None = None, started: str | None = None,
                finished: str | None = None) -> dict:
     """Versions, command line, scenario, seed, times and machine of a run."""
+    import numba
+
     from . import __version__
 
-    try:
-        import numba
-        numba_version = numba.__version__
-    except ImportError:  # pragma: no cover - numba is a dependency
-        numba_version = None
     if command is None:
         command = sys.argv
     if not isinstance(command, str):
@@ -179,7 +175,7 @@ def provenance(*, command: Sequence[str] | str | None = None, scenario: str | No
         "version": __version__,
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "numba": numba_version,
+        "numba": numba.__version__,
         "command": command,
         "scenario": scenario,
         "seed": seed,
@@ -228,10 +224,8 @@ def _write_figures(result, out_dir: Path) -> tuple[list[str], str | None]:
 
 
 def _write_figures_quiet(result, out_dir: Path) -> tuple[list[str], str | None]:
-    try:
-        make = importlib.import_module(f"{__package__}.plots").standard_figures
-    except (ImportError, AttributeError):
-        return [], "adaptquad.plots.standard_figures is not available: figures skipped"
+    from .plots import standard_figures as make
+
     # Figures are a view of the result, not the result: values matplotlib cannot draw (a
     # diverged flight's 1e300) skip the figure with a warning instead of failing the folder.
     try:

@@ -206,7 +206,6 @@ class Summary:
     """Per-flight scalar results of a batch (arrays over flights), from the kernel's online sums."""
 
     raw: np.ndarray  # (n, N_S)
-    duration_s: float
 
     def __len__(self) -> int:
         return self.raw.shape[0]
@@ -231,9 +230,6 @@ class Summary:
     def cost(self) -> np.ndarray:
         """J of eq. 31 (with the divergence penalty where a flight diverged)."""
         return self.raw[:, K.S_J]
-
-    def column(self, offset: int, width: int = 1) -> np.ndarray:
-        return self.raw[:, offset:offset + width] if width > 1 else self.raw[:, offset]
 
 
 @dataclass
@@ -385,7 +381,7 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
         s=ch(K.R_S).copy(),
         lyapunov=r[:, K.R_V].copy(),
         saturated=r[:, K.R_SAT] > 0.5,
-        summary=Summary(S, sim.duration_s),
+        summary=Summary(S),
         control_period_s=sim.control_period_s,
     )
 
@@ -402,7 +398,7 @@ def simulate_batch(P: np.ndarray, sc: Scenario, dt: float | None = None,
     ratio = int(round(tc / dt))
     n_steps = int(round(sim.duration_s / dt))
     S, _ = _run(P, dt, ratio, n_steps, 0, 1)
-    return Summary(S, sim.duration_s)
+    return Summary(S)
 
 
 __all__ = ["simulate", "simulate_batch", "build_params", "set_gains", "SimResult", "Summary",
