@@ -228,14 +228,32 @@ def test_global_best_and_seed_dependence():
     assert other.to_json_dict() != r.to_json_dict()
 
 
-def test_nan_costs_written_as_strings(tmp_path):
+def test_nan_costs_written_as_null(tmp_path):
     # every particle of subregions with x0 in [1, 2] gets nan -> inf
     r = run_tuning(small_spec(), NaNSometimes(), out_dir=tmp_path)
     assert r.subregions[4].best_cost == np.inf
     d = json.loads(result_json(tmp_path))
-    assert d["subregions"][4]["best_cost"] == "inf"
+    assert d["subregions"][4]["best_cost"] is None  # null, as in metrics.json
     assert json_float(d["subregions"][4]["best_cost"]) == np.inf
+    sub = json.loads((tmp_path / "subregions" / "0004.json").read_text())
+    assert sub["best_cost"] is None and None in sub["history"]
+    assert "Infinity" not in result_json(tmp_path) and '"inf"' not in result_json(tmp_path)
     assert_same(r, load_tuning(tmp_path))
+
+
+def test_checkpoints_with_legacy_inf_strings_still_load(tmp_path):
+    """Checkpoints of older versions wrote non-finite costs as "inf": still trusted."""
+    r = run_tuning(small_spec(), NaNSometimes(), out_dir=tmp_path)
+    path = tmp_path / "subregions" / "0004.json"
+    d = json.loads(path.read_text())
+    d["best_cost"] = "inf"
+    d["history"] = ["inf" if v is None else v for v in d["history"]]
+    path.write_text(json.dumps(d))
+    assert_same(r, load_tuning(tmp_path))
+    assert json_float("inf") == np.inf and json_float(2.5) == 2.5
+    for bad in ("abc", True, [1.0]):
+        with pytest.raises(ValueError):
+            json_float(bad)
 
 
 # ----------------------------------------------------------------------------- executors

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import json
 import signal
 import sys
 from collections.abc import Callable
@@ -280,8 +279,9 @@ def _gains_text(g: dict) -> str:
 
 
 def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
+    from .fileio import write_json
     from .outdir import open_output
-    from .results import now_iso, provenance, write_json
+    from .results import now_iso, provenance
     from .robust import check_budget, tune_robust
 
     check_budget(sc)  # before the folder is touched
@@ -317,8 +317,9 @@ def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
 
 
 def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
+    from .fileio import write_json
     from .outdir import open_output
-    from .results import now_iso, provenance, write_json
+    from .results import now_iso, provenance
 
     sets = parse_sets(args.set)
     for flag in _TUNING_FLAGS:
@@ -350,11 +351,9 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
                    provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
                               started=started))
         claim.complete()
-    gains = data.get("best_gains") if isinstance(data, dict) else None
-    cost = data.get("best_cost") if isinstance(data, dict) else None
-    gains_text = ", ".join(f"{k} = {v:.6g}" for k, v in gains.items()) if gains else "?"
-    cost_text = f"{cost:.6g}" if isinstance(cost, int | float) else str(cost)
-    con.out(f"{sc.name}: best J = {cost_text} at {gains_text} -> {out / 'result.json'}")
+    gains_text = ", ".join(f"{k} = {v:.6g}" for k, v in result.best_gains.items())
+    con.out(f"{sc.name}: best J = {result.best_cost:.6g} at {gains_text} -> "
+            f"{out / 'result.json'}")
     return 0
 
 
@@ -378,7 +377,9 @@ def _cmd_bench(args, con: _Console, argv: list[str]) -> int:
         kwargs["n_flights"] = args.flights
     data = bench.run_bench(**kwargs)
     if args.json:
-        con.out(json.dumps(data, indent=2, default=str))
+        from .fileio import json_text
+
+        con.out(json_text(data).rstrip("\n"))
     else:
         con.out(bench.format_report(data).rstrip("\n"))
     return 0

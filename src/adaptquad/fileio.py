@@ -1,11 +1,13 @@
-"""Atomic file writes (a temporary file in the target folder, then ``os.replace``) and the one
-reader of every TOML and JSON file the tool opens.
+"""Atomic file writes (a temporary file in the target folder, then ``os.replace``), the one
+JSON writer (non-finite numbers as null) and the one reader of every TOML and JSON file the
+tool opens.
 
 A reader (or a resumed run) never sees a half-written file.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from collections.abc import Callable
@@ -19,6 +21,65 @@ def json_digest(obj: Any) -> str:
     import json
 
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+# ------------------------------------------------------------------------------ JSON numbers
+# JSON has no inf or nan: every JSON file adaptquad writes has a non-finite float as null
+# (:func:`json_safe`); a reader that needs the value back maps null to what it stands for
+# there (:func:`json_number`; e.g. a cost is +inf). Files of adaptquad 0.x before this rule wrote
+# the strings "inf", "-inf" and "nan"; json_number still reads them.
+_LEGACY_NONFINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` as plain JSON: non-finite floats as None (null), arrays as lists, numpy scalars
+    as Python numbers, keys as strings."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        x = float(obj)
+        return x if math.isfinite(x) else None
+    return obj
+
+
+def json_text(obj: Any) -> str:
+    """The text of every JSON file adaptquad writes (:func:`json_safe`, indented, newline)."""
+    import json
+
+    return json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n"
+
+
+def write_json(path: str | os.PathLike[str], obj: Any) -> None:
+    """Write ``obj`` as JSON atomically (non-finite floats as null, see :func:`json_safe`)."""
+    text = json_text(obj)
+    write_atomic(Path(path), lambda fh: fh.write(text))
+
+
+def json_number(v: Any, null: float | None = math.nan) -> float:
+    """A float read from an adaptquad JSON file: a number; null as ``null`` (what a non-finite
+    value stands for where it is read; ``null=None``: null is refused); the legacy strings
+    "inf", "-inf", "nan". Anything else (a bool, another string) raises ValueError."""
+    if v is None:
+        if null is None:
+            raise ValueError("null where a number is required")
+        return float(null)
+    if isinstance(v, str):
+        if v not in _LEGACY_NONFINITE:
+            raise ValueError(f"not a number: {v!r}")
+        return _LEGACY_NONFINITE[v]
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ValueError(f"not a number: {v!r}")
+    return float(v)
 
 
 def _umask() -> int:

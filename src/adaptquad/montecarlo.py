@@ -493,7 +493,8 @@ def write_study(study: Study, out_dir: str | Path, *, command=None, started=None
                 figures: bool = True) -> dict:
     """samples.csv, summary.json, scenario.toml, provenance.json and the figures; returns the
     summary."""
-    from .results import provenance, write_json, write_text
+    from .fileio import write_json
+    from .results import provenance, write_text
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

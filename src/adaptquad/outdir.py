@@ -100,7 +100,7 @@ class OutputFolder:
 
 def _write_manifest(path: Path, data: dict) -> None:
     from . import __version__
-    from .results import write_json
+    from .fileio import write_json
 
     write_json(path / MANIFEST, {"adaptquad": __version__, **data, "pid": os.getpid(),
                                  "host": socket.gethostname()})

@@ -26,8 +26,6 @@ run's folder is replaced by a rerun, and nothing else is overwritten.
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import platform
 import socket
@@ -40,10 +38,10 @@ from typing import Any
 import numpy as np
 
 from .errors import ResultExistsError
-from .fileio import write_atomic
+from .fileio import write_atomic, write_json
 
 __all__ = ["RESULT_FILES", "write_flight", "has_results", "check_out_dir", "provenance",
-           "trajectory_columns", "write_json", "write_text", "now_iso"]
+           "trajectory_columns", "write_text", "now_iso"]
 
 RESULT_FILES = ("scenario.toml", "metrics.json", "trajectory.csv", "trajectory.npz",
                 "provenance.json", "result.json")
@@ -86,32 +84,6 @@ def trajectory_columns() -> list[tuple[str, str, int]]:
 def write_text(path: Path, text: str) -> None:
     """Write text atomically."""
     write_atomic(Path(path), lambda fh: fh.write(text))
-
-
-def _json_safe(obj: Any) -> Any:
-    """Non-finite floats as the strings 'inf', '-inf', 'nan' (JSON has none); arrays as lists."""
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        x = float(obj)
-        if math.isfinite(x):
-            return x
-        return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
-    return obj
-
-
-def write_json(path: Path, obj: Any) -> None:
-    """Write JSON atomically (non-finite floats as strings, see :func:`_json_safe`)."""
-    text = json.dumps(_json_safe(obj), indent=2, allow_nan=False) + "\n"
-    write_text(path, text)
 
 
 def now_iso() -> str:

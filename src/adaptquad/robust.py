@@ -179,9 +179,9 @@ def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int
                 force: bool = False, validate: bool = True) -> dict:
     """Tune ``sc``'s gains with ``tuning.method`` on robust scores; return the result dict
     (also written to ``out_dir/result.json``). See the module docstring."""
+    from .fileio import write_json
     from .optimizers import make_optimizer, restore_optimizer
     from .parallel import make_executor
-    from .results import write_json
 
     t = sc.tuning
     space = space_of(sc)

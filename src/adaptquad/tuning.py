@@ -37,9 +37,11 @@ Output folder (``out_dir``)
     otherwise it is reported (one warning line) and recomputed.
 
 JSON and non-finite numbers
-    JSON has no inf/nan, so non-finite floats (e.g. the best cost of a subregion where every
-    flight failed) are written as the strings ``"inf"``, ``"-inf"`` and ``"nan"`` and read back
-    as floats by :func:`json_float`. Finite floats round-trip exactly.
+    JSON has no inf/nan: non-finite floats (e.g. the best cost of a subregion where every
+    flight failed) are written as null (:func:`adaptquad.fileio.json_safe`, the convention of
+    every JSON file adaptquad writes) and read back as +inf, the only non-finite cost a
+    checkpoint may hold; checkpoints of older versions with the strings ``"inf"``... are still
+    read. Finite floats round-trip exactly.
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ from typing import Any
 import numpy as np
 
 from .errors import AdaptquadWarning, ConfigError, ResultExistsError
-from .fileio import write_atomic
+from .fileio import json_number, write_atomic, write_json
 from .parallel import Executor, SerialExecutor
 from .pso import ParticleSwarm, PSOResult, _check_int, _check_real, check_box
 
@@ -81,24 +83,10 @@ Objective = Callable[[np.ndarray, np.ndarray], Any]
 
 
 # --------------------------------------------------------------------------- JSON helpers
-def _jf(x: float) -> float | str:
-    """Float for JSON: finite as is, otherwise ``"inf"``, ``"-inf"`` or ``"nan"``."""
-    x = float(x)
-    if math.isfinite(x):
-        return x
-    return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
-
-
 def json_float(v: Any) -> float:
-    """Read a float written by this module (number, ``"inf"``, ``"-inf"``, ``"nan"``, null=nan)."""
-    if v is None:
-        return math.nan
-    return float(v)  # float("inf"), float("nan") accept the strings
-
-
-def _write_json(path: Path, obj: Any) -> None:
-    text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
-    write_atomic(path, lambda fh: fh.write(text))
+    """Read a cost written by this module: a number, null = +inf (a subregion where every
+    flight failed), or the legacy strings ``"inf"``, ``"-inf"``, ``"nan"``."""
+    return json_number(v, null=math.inf)
 
 
 # --------------------------------------------------------------------------- spec
@@ -297,9 +285,9 @@ class SubregionResult:
             "bounds": self.bounds,
             "best_gains": self.best_gains,
             "best_position": [float(v) for v in self.pso.x],
-            "best_cost": _jf(self.best_cost),
+            "best_cost": self.best_cost,
             "n_evaluations": self.n_evaluations,
-            "history": [_jf(v) for v in self.history],
+            "history": [float(v) for v in self.history],
         }
         if full:
             d["nit"] = int(self.pso.nit)
@@ -331,7 +319,7 @@ class TuningResult:
         return {
             "best_gains": dict(self.best_gains),
             "best_position": [float(v) for v in self.best_position],
-            "best_cost": _jf(self.best_cost),
+            "best_cost": self.best_cost,
             "best_subregion": self.best_subregion,
             "n_evaluations": self.n_evaluations,
             "seed": self.seed,
@@ -408,7 +396,7 @@ def _save_subregion(out_dir: Path, r: SubregionResult, spec_sha256: str = "") ->
     write_atomic(npath, write_npz, mode="wb")
     d = r.to_json_dict()
     d["spec_sha256"] = spec_sha256
-    _write_json(jpath, d)  # last: marks the subregion finished
+    write_json(jpath, d)  # last: marks the subregion finished
 
 
 def _load_subregion(out_dir: Path, spec: TuningSpec, i: int) -> SubregionResult | None:
@@ -416,13 +404,6 @@ def _load_subregion(out_dir: Path, spec: TuningSpec, i: int) -> SubregionResult 
     return _check_subregion(out_dir, spec, i)[0]
 
 
-def _num(v: Any) -> float:
-    """A float written by this module: a number or "inf", "-inf", "nan" (else ValueError)."""
-    if isinstance(v, bool) or not isinstance(v, int | float | str):
-        raise ValueError(v)
-    if isinstance(v, str) and v not in ("inf", "-inf", "nan"):
-        raise ValueError(v)
-    return float(v)
 
 
 def _check_subregion(out_dir: Path, spec: TuningSpec, i: int
@@ -480,11 +461,11 @@ def _check_subregion(out_dir: Path, spec: TuningSpec, i: int
         pos = d["best_position"]
         if not isinstance(pos, list) or len(pos) != spec.dim:
             return None, f"{jpath.name} best_position is not a list of {spec.dim} numbers"
-        best_x = np.array([_num(v) for v in pos])
-        best = _num(d["best_cost"])
+        best_x = np.array([json_number(v, null=None) for v in pos])
+        best = json_float(d["best_cost"])
         if not isinstance(d["history"], list):
             return None, f"{jpath.name} history is not a list"
-        history = np.array([_num(v) for v in d["history"]])
+        history = np.array([json_float(v) for v in d["history"]])
         for key, want in (("nit", spec.max_iter),
                           ("n_evaluations", spec.n_particles * (spec.max_iter + 1))):
             if type(d[key]) is not int or d[key] != want:
@@ -492,7 +473,7 @@ def _check_subregion(out_dir: Path, spec: TuningSpec, i: int
         message = d.get("message", "")
         if not isinstance(message, str):
             return None, f"{jpath.name} message is not a string"
-    except (ValueError, TypeError):  # from _num
+    except (ValueError, TypeError):  # from json_number
         return None, f"{jpath.name} holds a number of the wrong type"
     # the record must agree with its own arrays
     running = np.minimum.accumulate(costs.min(axis=1))
@@ -559,7 +540,7 @@ def _prepare_dir(out_dir: Path, spec: TuningSpec, force: bool,
     if begin is not None:
         begin()
     out_dir.mkdir(parents=True, exist_ok=True)
-    _write_json(spec_path, spec.to_json_dict())
+    write_json(spec_path, spec.to_json_dict())
 
 
 def _warn(warn: Callable[[str], Any] | None, message: str) -> None:
@@ -681,7 +662,7 @@ def _run_tuning(spec, objective, folder, executor, progress, force, warn) -> Tun
 
     result = _combine(spec, list(done.values()))
     if path is not None:
-        _write_json(path / "result.json", result.to_json_dict())
+        write_json(path / "result.json", result.to_json_dict())
     return result
 
 
