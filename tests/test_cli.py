@@ -370,8 +370,11 @@ def test_tune_passes_settings(tmp_path, monkeypatch, capsys):
     seen = {}
 
     class Res:
+        best_gains = {"lambda": 1.0}
+        best_cost = 2.0
+
         def to_json_dict(self):
-            return {"best_gains": {"lambda": 1.0}, "best_cost": 2.0}
+            return {"best_gains": self.best_gains, "best_cost": self.best_cost}
 
     def fake(sc, out_dir, workers=None, dask=None, progress=None, force=False):
         seen.update(sc=sc, out_dir=out_dir, workers=workers, dask=dask, force=force,
@@ -459,3 +462,4 @@ def test_reproduce_quick_real(tmp_path, capsys):
     # a finished reproduction is not overwritten without --force
     assert main(["reproduce", "--quick", "--out", str(out)]) == 2
     _one_error(capsys, "force")
+

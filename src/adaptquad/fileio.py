@@ -26,8 +26,8 @@ def json_digest(obj: Any) -> str:
 # ------------------------------------------------------------------------------ JSON numbers
 # JSON has no inf or nan: every JSON file adaptquad writes has a non-finite float as null
 # (:func:`json_safe`); a reader that needs the value back maps null to what it stands for
-# there (:func:`json_number`; e.g. a cost is +inf). Files of adaptquad 0.x before this rule wrote
-# the strings "inf", "-inf" and "nan"; json_number still reads them.
+# there (:func:`json_number`; e.g. a cost is +inf). Tuning files of older versions wrote the
+# strings "inf", "-inf" and "nan"; json_number still reads them.
 _LEGACY_NONFINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
 
 
