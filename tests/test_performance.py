@@ -23,6 +23,43 @@ from adaptquad.scenario import load_scenario
 from adaptquad.simulate import simulate
 
 
+def test_settling_rule_statuses():
+    """One rule for every caller: stopped keeps its last exceedance, diverged gets the
+    duration, an output outside the band at the last sample gets the duration."""
+    from adaptquad.performance import last_exceedance, settling_rule
+
+    t = np.arange(10) * 0.1
+    E = np.zeros((10, 4))
+    E[3, 0] = E[9, 2] = 1.0
+    last = last_exceedance(t, E, np.full(4, 0.01))
+    np.testing.assert_array_equal(last, [t[3], -np.inf, t[9], -np.inf])
+    for code, want, settled in ((K.ST_OK, [t[3], 0.0, 1.5, 0.0], [1, 1, 0, 1]),
+                                (K.ST_STOPPED, [t[3], 0.0, t[9], 0.0], [0, 0, 0, 0]),
+                                (K.ST_ATTITUDE, [1.5] * 4, [0, 0, 0, 0])):
+        st, ok = settling_rule(last, t[-1], code, 1.5)
+        np.testing.assert_array_equal(st, want)
+        np.testing.assert_array_equal(ok, np.array(settled, dtype=bool))
+
+
+@pytest.mark.parametrize("mode", ["absolute", "relative"])
+def test_settling_tolerances_one_place(mode):
+    """The band the kernel receives (build_params, and the drawn initial states of an
+    uncertainty study) is Scenario.settling_tolerances of the flight's initial state."""
+    from adaptquad.simulate import build_params
+    from adaptquad.uncertainty import sample_rows
+
+    sc = load_scenario("sim3-uncertain").replace(**{"cost.settling": mode})
+    P = build_params(sc)
+    np.testing.assert_array_equal(P[K.P_SETTLE_TOL:K.P_SETTLE_TOL + 4],
+                                  sc.settling_tolerances())
+    rows, _ = sample_rows(sc, np.arange(5))
+    tol = rows[:, K.P_SETTLE_TOL:K.P_SETTLE_TOL + 4]
+    np.testing.assert_array_equal(tol, np.broadcast_to(
+        sc.settling_tolerances(rows[:, K.P_X0:K.P_X0 + 12]), tol.shape))
+    if mode == "relative":  # drawn attitudes move the relative bands
+        assert len({tuple(r) for r in tol}) == 5
+
+
 # ------------------------------------------------------------------------------------------------
 # closed-form signals
 # ------------------------------------------------------------------------------------------------

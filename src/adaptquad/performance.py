@@ -12,9 +12,10 @@ Rules (as in the kernel, ``kernels/flight.py``):
   speed is the signed square root of the allocation's squared speed, recorded as ``w_cmd``; the
   violation is counted whether or not the limits are applied (``rotors.limits``).
 * LRC_i (eq. 30, Table 2 "LRC"): sum of w_cmd,i^2 T_c.
-* settling time (eq. 29): the last control sample time at which |e_i| exceeds the band; 0 if it
-  never does; the flight's duration if the error is outside the band at the last sample, and
-  for a diverged flight. A flight stopped early by the tuner keeps its last exceedance time.
+* settling time (eq. 29, :func:`settling_rule`): the last control sample time at which |e_i|
+  exceeds the band (:meth:`~adaptquad.scenario.Scenario.settling_tolerances`); 0 if it never
+  does; the flight's duration if the error is outside the band at the last sample, and for a
+  diverged flight. A flight stopped early by the tuner keeps its last exceedance time.
 * SIVCL = sum a_i IVCL_i / n_1, SST = sum b_i T_s,i / n_2, SLRS = sum c_i LRC_i / n_3, and
   J = SIVCL + SST + SLRS (eq. 31) with weights and normalisation ``n`` from ``scenario.cost``
   (n = 1 for the paper's J). A diverged flight's kernel cost adds a penalty, reported apart.
@@ -29,7 +30,7 @@ import numpy as np
 from .kernels import layout as K
 from .scenario import OUTPUTS, PARAMS, Scenario
 
-__all__ = ["settling_time", "ivcl", "lrc", "settling_tolerances", "index_terms",
+__all__ = ["settling_rule", "last_exceedance", "settling_time", "ivcl", "lrc", "index_terms",
            "flight_metrics", "weighted_cost", "settling_from_summary", "tracking_index",
            "scenario_index"]
 
@@ -37,25 +38,44 @@ __all__ = ["settling_time", "ivcl", "lrc", "settling_tolerances", "index_terms",
 # ------------------------------------------------------------------------------------------------
 # Low-level terms (plain arrays)
 # ------------------------------------------------------------------------------------------------
-def settling_time(t, e, tol: float, duration: float) -> float:
-    """Settling time of one output (eq. 29) from samples ``t`` and errors ``e``.
+def settling_rule(last_exceed, last_sample, status, duration):
+    """The settling rule (eq. 29), the one place it is written outside the kernel (whose
+    summary row applies the same rule; the tests check that they agree).
 
-    The last sample time with |e| > tol; 0 if |e| never exceeds tol; ``duration`` if |e| is
-    outside the band at the last sample (the output never settled within the flight).
+    From the time of the last control sample at which |e_i| exceeded the band
+    (``last_exceed``; < 0 or -inf if it never did), the time of the flight's last sample and
+    the flight's status: the settling time is that last exceedance (0 if none); the flight's
+    ``duration``, and not settled, if the error is outside the band at the last sample or the
+    flight diverged; a flight stopped early by the tuner keeps its last exceedance (settled
+    unknown: False). Arguments broadcast; returns (settling time, settled).
     """
+    last = np.asarray(last_exceed, dtype=float)
+    status = np.asarray(status)
+    st = np.maximum(last, 0.0)
+    never = last >= last_sample
+    ok = status == K.ST_OK
+    stopped = status == K.ST_STOPPED
+    settle = np.where(stopped, st, np.where(ok & ~never, st, duration))
+    return settle, ok & ~never
+
+
+def last_exceedance(t, e, tol) -> np.ndarray:
+    """Time of the last sample with |e| > tol along axis 0 (-inf where there is none)."""
+    t = np.asarray(t, dtype=float)
+    out = np.abs(np.asarray(e, dtype=float)) > tol
+    idx = out.shape[0] - 1 - np.argmax(out[::-1], axis=0) if out.shape[0] else 0
+    return np.where(out.any(axis=0), t[idx] if t.size else -np.inf, -np.inf)
+
+
+def settling_time(t, e, tol: float, duration: float) -> float:
+    """Settling time of one output of a completed flight (eq. 29, :func:`settling_rule`) from
+    samples ``t`` and errors ``e``."""
     t = np.asarray(t, dtype=float)
     e = np.asarray(e, dtype=float)
     if t.shape != e.shape or t.ndim != 1:
         raise ValueError("t and e must be 1-D arrays of the same length")
-    if t.size == 0:
-        return float(duration)
-    out = np.abs(e) > tol
-    if out[-1]:
-        return float(duration)
-    idx = np.flatnonzero(out)
-    if idx.size == 0:
-        return 0.0
-    return float(t[idx[-1]])
+    last_sample = t[-1] if t.size else -np.inf
+    return float(settling_rule(last_exceedance(t, e, tol), last_sample, K.ST_OK, duration)[0])
 
 
 def ivcl(w_cmd, w_min: float, w_max: float, period: float) -> np.ndarray:
@@ -83,13 +103,6 @@ def weighted_cost(sc: Scenario, ivcl_i, settle_i, lrc_i) -> dict:
     sst = float(np.dot(cost.b, settle_i)) / n2
     slrs = float(np.dot(cost.c, lrc_i)) / n3
     return {"sivcl": sivcl, "sst": sst, "slrs": slrs, "total": sivcl + sst + slrs}
-
-
-def settling_tolerances(sc: Scenario) -> np.ndarray:
-    """Settling band per output for a scenario (as the kernel receives it)."""
-    qd0 = sc.reference.evaluate([0.0])[0]
-    e0 = sc.initial.state()[2:6] - qd0
-    return np.asarray(sc.cost.tolerances(e0), dtype=float)
 
 
 def _flight_duration(sc: Scenario) -> float:
@@ -121,18 +134,11 @@ def index_terms(result) -> dict:
     w = np.asarray(result.w_cmd, dtype=float)
     iv = ivcl(w, v.w_min, v.w_max, tc)
     lr = lrc(w, tc)
-    tol = settling_tolerances(sc)
+    tol = sc.settling_tolerances()
     code = int(result.status_code)
-    err = result.errors
-    settle = np.empty(4)
-    for i in range(4):
-        if code == K.ST_OK:
-            settle[i] = settling_time(result.t, err[:, i], tol[i], duration)
-        elif code == K.ST_STOPPED:
-            out = np.flatnonzero(np.abs(err[:, i]) > tol[i])
-            settle[i] = float(result.t[out[-1]]) if out.size else 0.0
-        else:  # diverged: never settled
-            settle[i] = duration
+    t = np.asarray(result.t, dtype=float)
+    settle, _ = settling_rule(last_exceedance(t, result.errors, tol),
+                              t[-1] if t.size else -np.inf, code, duration)
     terms = weighted_cost(sc, iv, settle, lr)
     penalty = 0.0
     if code not in (K.ST_OK, K.ST_STOPPED):
@@ -236,7 +242,7 @@ def flight_metrics(result, windows: dict[str, tuple[float, float]] | None = None
         "estimates_final": {p: _f(x) for p, x in zip(PARAMS, ahat, strict=True)},
         "true_params_final": {p: _f(x) for p, x in zip(PARAMS, a_true, strict=True)},
         "observer": observer,
-        "settling": {"mode": sc.cost.settling, "tolerances": _fl(settling_tolerances(sc))},
+        "settling": {"mode": sc.cost.settling, "tolerances": _fl(sc.settling_tolerances())},
     }
 
 
@@ -249,21 +255,13 @@ def settling_from_summary(raw: np.ndarray, duration: float, tc: float
                           ) -> tuple[np.ndarray, np.ndarray]:
     """Settling times (n, 4) [s] and settled flags (n, 4) from kernel summary rows (n, N_S).
 
-    The kernel's rule: the last control sample with |e_i| outside the band (0 if never);
-    the duration, and not settled, when the last sample is outside the band or the flight
-    diverged; a flight stopped early keeps its last exceedance (settled unknown: False).
+    :func:`settling_rule` applied to the kernel's last exceedance times.
     """
     raw = np.atleast_2d(raw)
     code = raw[:, K.S_STATUS].astype(int)[:, None]
     last = raw[:, K.S_LAST_EXC:K.S_LAST_EXC + 4]
     last_sample = ((raw[:, K.S_N_SAMPLES].astype(int) - 1) * tc)[:, None]
-    st = np.maximum(last, 0.0)
-    never = last >= last_sample
-    ok = code == K.ST_OK
-    stopped = code == K.ST_STOPPED
-    settle = np.where(stopped, st, np.where(ok & ~never, st, duration))
-    settled = ok & ~never
-    return settle, settled
+    return settling_rule(last, last_sample, code, duration)
 
 
 # ------------------------------------------------------------------------------------------------

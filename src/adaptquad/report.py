@@ -71,6 +71,14 @@ def _fmt(x, digits=4) -> str:
     return f"{x:.{digits}g}"
 
 
+def _band(tol) -> str:
+    """The settling band as text: "0.01 m / 0.01 rad" (z; the angles, one value if equal)."""
+    z, *ang = (float(x) for x in tol)
+    angles = f"{ang[0]:g} rad" if len(set(ang)) == 1 else " / ".join(f"{a:g}" for a in ang) \
+        + " rad"
+    return f"{z:g} m / {angles}"
+
+
 class _Progress:
     """A tqdm bar over the steps of the reproduction (silent when disabled)."""
 
@@ -306,7 +314,8 @@ def _robustness_section(out: Path, figdir: Path, n: int) -> str:
             + f" | {tz['median']:.2f} / {tz['p95']:.2f} | {_fmt(j['mean'])} | "
             f"{_fmt(j['cvar95'])} | {j['worst_sample']} |")
     lines += ["", "A flight succeeds when it completes and all four outputs end inside the "
-              "settling band (0.01 m / 0.01 rad); a never-settled output counts the full 15 s. "
+              f"settling band ({_band(base.settling_tolerances())}); a never-settled output counts "
+              f"the full {base.simulation.duration_s:g} s. "
               "Replay any sample with `adaptquad simulate sim3-uncertain --sample K` (add the "
               "configuration's `--set` overrides). Per-flight rows: `robustness/samples.csv`; "
               "statistics: `robustness/summary.json`.", "",
@@ -371,7 +380,8 @@ def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
     lines += ["", f"The last two rows tune the same controller ({default}, same budget) with "
               "the adaptation switched off (a_hat held at its initial value: PD with gravity "
               "compensation) and with the observer switched off. Success (complete, all four "
-              "outputs inside the 0.01 m / 0.01 rad band at the end) is bounded by physics "
+              f"outputs inside the {_band(base.settling_tolerances())} band at the end) is "
+              "bounded by physics "
               "here: in about 9 % of the samples the drawn mass, thrust coefficient and "
               "disturbance amplitude ask for more upward acceleration than the rotors can give "
               "at 279 rad/s, and z cannot stay within 1 cm (docs/tuning.md).", "",
@@ -456,7 +466,8 @@ def _sim3_section(m3p, m3p_nd, rows, budget: Budget) -> str:
     lines = ["## Simulation 3 and Table 2: PSO tuning under rotor limits", "",
              f"Budget per weight setting: {budget.subregions}^3 subregions x "
              f"{budget.particles} particles x {budget.iterations + 1} swarm evaluations. "
-             "Cost: eq. 31 as printed (SIVCL in rad/s s, SST in s with the absolute 0.01 band, "
+             f"Cost: eq. 31 as printed (SIVCL in rad/s s, SST in s with the "
+             f"{m3p['settling']['mode']} {_band(m3p['settling']['tolerances'])} band, "
              "SLRS the integral of the squared commanded rotor speeds over 15 s).", "",
              "### The paper's Table 2 row-1 gains flown here", "",
              "| | J | LRC_1..4 [rad^2/s] | Su_1..4 | St (z, phi, theta, psi) [s] |",

@@ -791,6 +791,14 @@ class Scenario:
         """a_hat(0) = factor * a(0); also the observer's nominal model."""
         return self.true_params * np.asarray(self.estimates.factor)
 
+    def settling_tolerances(self, x0=None) -> np.ndarray:
+        """The settling band per output (:meth:`Cost.tolerances` of the initial errors), as the
+        kernel receives it, for initial states ``x0`` ((12,) or (n, 12); default the
+        scenario's own)."""
+        x0 = self.initial.state() if x0 is None else np.asarray(x0, dtype=float)
+        e0 = x0[..., 2:6] - self.reference.evaluate([0.0])[0]
+        return np.asarray(self.cost.tolerances(e0), dtype=float)
+
     def to_dict(self) -> dict:
         """Nested plain dict, in scenario-file form (round-trips through from_dict)."""
         return scenario_to_dict(self)

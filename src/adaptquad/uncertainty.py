@@ -363,9 +363,8 @@ def apply_draws(P: np.ndarray, sc, values: dict[str, np.ndarray]) -> None:
             P[:, K.P_X0 + i] = np.radians(x) if deg else x
             moved_outputs = moved_outputs or 2 <= i <= 5
     if moved_outputs:
-        qd0 = sc.reference.evaluate([0.0])[0]
-        e0 = P[:, K.P_X0 + 2:K.P_X0 + 6] - qd0
-        P[:, K.P_SETTLE_TOL:K.P_SETTLE_TOL + 4] = sc.cost.tolerances(e0)
+        P[:, K.P_SETTLE_TOL:K.P_SETTLE_TOL + 4] = sc.settling_tolerances(
+            P[:, K.P_X0:K.P_X0 + 12])
     if "disturbance_amplitude" in values or "disturbance_phase_rad" in values:
         A = np.asarray(sc.disturbance.A)
         chi0 = np.asarray(sc.disturbance.chi0)
