@@ -110,7 +110,7 @@ def test_huge_kd_diverges_with_status():
     final = r.summary.final_state[0]
     if r.status_code == K.ST_RATE:
         assert np.max(np.abs(final[9:12])) > sc.limits.max_rate_rad_s
-    assert np.isfinite(r.cost) and r.cost > sc.tuning.divergence_penalty
+    assert np.isfinite(r.cost) and r.cost > sc.cost.paper_penalty
 
 
 def test_roll_beyond_limit_gives_attitude_status():

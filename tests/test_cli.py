@@ -463,3 +463,23 @@ def test_reproduce_quick_real(tmp_path, capsys):
     assert main(["reproduce", "--quick", "--out", str(out)]) == 2
     _one_error(capsys, "force")
 
+
+def test_divergence_penalty_old_name_is_cost_paper_penalty(tmp_path, capsys):
+    """tuning.divergence_penalty (file or --set) is read as cost.paper_penalty, with a
+    deprecation warning; the resolved scenario has only the new name."""
+    f = tmp_path / "old.toml"
+    f.write_text('name = "old"\n[simulation]\nduration_s = 0.5\n[tuning]\n'
+                 'divergence_penalty = 5e8\n')
+    assert main(["simulate", str(f), "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert "tuning.divergence_penalty is deprecated" in err and "cost.paper_penalty" in err
+    text = (tmp_path / "a" / "scenario.toml").read_text()
+    assert "divergence_penalty" not in text
+    assert load_scenario(str(tmp_path / "a" / "scenario.toml")).cost.paper_penalty == 5e8
+    assert main(["simulate", "hover", *FAST, "--set", "tuning.divergence_penalty=2e9",
+                 "--out", str(tmp_path / "b")]) == 0
+    assert "deprecated" in capsys.readouterr().err
+    assert load_scenario(str(tmp_path / "b" / "scenario.toml")).cost.paper_penalty == 2e9
+    assert main(["simulate", "hover", *FAST, "--set", "tuning.divergence_penalty=2e9",
+                 "--set", "cost.paper_penalty=1e9", "--out", str(tmp_path / "c")]) == 2
+    assert "keep only that one" in capsys.readouterr().err

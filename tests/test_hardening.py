@@ -128,6 +128,7 @@ BAD = [  # (command and flags, field in the message)
       "--set", "cost.sivcl_ref=1e-300"], "cost.sivcl_ref"),
     (["simulate", "hover", *D, "--set", "tuning.divergence_penalty=1e308"],
      "tuning.divergence_penalty"),
+    (["simulate", "hover", *D, "--set", "cost.paper_penalty=1e308"], "cost.paper_penalty"),
     (["simulate", "hover", *D, "--set", "tuning.alpha=2"], "tuning.alpha"),
     (["simulate", "hover", *D, "--set", "tuning.w0=1e300"], "tuning.w0"),
     (["simulate", "hover", *D, "--set", "tuning.upper=[1e300, 1, 1]"], "tuning.upper"),

@@ -215,7 +215,7 @@ def _warn_fallback_cost(result, con: _Console) -> None:
     terms = float(S[K.S_SIVCL]) + float(S[K.S_SST]) + float(S[K.S_SLRS])
     if result.status_code == K.ST_OK and not math.isfinite(terms):
         con.warn(f"a term of J overflowed in this flight; J is reported as 3 x "
-                 f"tuning.divergence_penalty = {result.cost:.6g}")
+                 f"cost.paper_penalty = {result.cost:.6g}")
 
 
 def _cmd_montecarlo(args, con: _Console, argv: list[str]) -> int:

@@ -11,8 +11,10 @@ reaches the particle's personal best, the PSO cannot accept the flight (a person
 only on a strictly lower cost), so the kernel stops it and reports the bound. The PSO's
 decisions are unchanged; ``tests/test_objective.py`` checks it on a seeded run.
 
-Diverged flights get a finite penalty: J = (terms so far, with every output unsettled)
-+ divergence_penalty * (2 - t_div / T), so earlier divergence costs more.
+Diverged flights get a finite penalty, the cost's (``cost.paper_penalty`` for the paper form,
+``cost.penalty`` for the tracking form; see :class:`~adaptquad.scenario.Cost`), exactly as in
+``simulate``: J = (terms so far, with every output unsettled) + penalty (2 - t_div / T), so
+earlier divergence costs more.
 """
 
 from __future__ import annotations

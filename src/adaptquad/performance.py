@@ -143,7 +143,7 @@ def index_terms(result) -> dict:
     penalty = 0.0
     if code not in (K.ST_OK, K.ST_STOPPED):
         t_end = float(result.summary.t_end[0])
-        penalty = sc.tuning.divergence_penalty * (2.0 - t_end / duration)
+        penalty = sc.cost.paper_penalty * (2.0 - t_end / duration)
     return {"ivcl": iv, "lrc": lr, "settling": settle, "tolerances": tol, **terms,
             "penalty": penalty, "j": terms["total"] + penalty}
 

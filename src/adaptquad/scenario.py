@@ -63,6 +63,35 @@ def check_name(field_name: str, value: Any) -> str:
     return value
 
 
+def check_penalty(field_name: str, value: Any) -> float:
+    """A divergence penalty: in (0, MAX_PENALTY] (keeps J finite)."""
+    pen = check_positive(field_name, value)
+    if pen > MAX_PENALTY:
+        raise ConfigError(field_name, value, f"must be <= {MAX_PENALTY:.0e} (keeps J finite)")
+    return pen
+
+
+# tuning.divergence_penalty (the old name of the paper form's divergence penalty) is read as
+# cost.paper_penalty, with a deprecation warning
+LEGACY_PENALTY = "tuning.divergence_penalty"
+
+
+def _legacy_penalty(value: Any, cost: dict | None) -> float:
+    """Check a ``tuning.divergence_penalty`` value and warn that it is now cost.paper_penalty."""
+    import warnings
+
+    from .errors import AdaptquadWarning
+
+    pen = check_penalty(LEGACY_PENALTY, value)
+    if cost is not None and "paper_penalty" in cost and cost["paper_penalty"] != pen:
+        raise ConfigError(LEGACY_PENALTY, value, f"is the old name of cost.paper_penalty, "
+                          f"which is also given ({cost['paper_penalty']}); keep only that one")
+    warnings.warn(f"{LEGACY_PENALTY} is deprecated: it is cost.paper_penalty (the penalty of a "
+                  f"diverged flight in the paper form of J); {pen:g} is used as that",
+                  AdaptquadWarning, stacklevel=4)
+    return pen
+
+
 def _whole_steps(span: float, step: float) -> float:
     """span / step, or inf when it overflows."""
     n = span / step
@@ -457,6 +486,11 @@ class Cost:
     w_settle mean_i T_s,i / T + w_limits sum_r IVCL_r / (w_max T) + w_energy sum_r LRC_r /
     (4 w_hover^2 T), + penalty (2 - t_div / T) for a diverged flight.
 
+Divergence: each form has its own penalty, read from here by ``simulate``, ``montecarlo`` and
+``tune`` alike: the paper form adds ``paper_penalty`` (2 - t_div / T) to eq. 31 (the kernel's
+J, reported as ``cost.j`` for every form) and reports 3 x ``paper_penalty`` for a J that
+overflows; the tracking form saturates at ``penalty`` and adds ``penalty`` (2 - t_div / T).
+
     Settling (eq. 29): the last control sample at which |e_i| exceeds the band; relative mode:
     band * |e_i(0)| (abs_tol where e_i(0) = 0), absolute mode: abs_tol (m for z, rad for angles,
     the convention that reproduces Table 2; errata 17). ``normalise`` divides each term by its
@@ -480,9 +514,12 @@ class Cost:
     w_limits: float = 1.0
     w_energy: float = 0.1
     penalty: float = 10.0
+    paper_penalty: float = 1e9
 
     def __post_init__(self):
         _choice("cost.form", self.form, COST_FORMS)
+        object.__setattr__(self, "paper_penalty",
+                           check_penalty("cost.paper_penalty", self.paper_penalty))
         object.__setattr__(self, "track_ref", _vec4("cost.track_ref", self.track_ref,
                                                     positive=True))
         for n in ("w_track", "w_settle", "w_limits", "w_energy", "penalty"):
@@ -561,7 +598,6 @@ class Tuning:
     seed: int = 0
     dt_s: float = 1e-3
     early_stop: bool = True
-    divergence_penalty: float = 1e9
     chunk_size: int = 5
     method: str = "de"
     scale: Any = "log"
@@ -644,11 +680,6 @@ class Tuning:
         object.__setattr__(self, "alpha", alpha)
         object.__setattr__(self, "dt_s", check_positive("tuning.dt_s", self.dt_s))
         _bool("tuning.early_stop", self.early_stop)
-        pen = check_positive("tuning.divergence_penalty", self.divergence_penalty)
-        if pen > MAX_PENALTY:
-            raise ConfigError("tuning.divergence_penalty", self.divergence_penalty,
-                              f"must be <= {MAX_PENALTY:.0e} (keeps J finite)")
-        object.__setattr__(self, "divergence_penalty", pen)
         _choice("tuning.method", self.method, TUNING_METHODS)
         _choice("tuning.aggregate", self.aggregate, ("mean", "cvar"))
         sc_ = self.scale
@@ -886,6 +917,12 @@ def scenario_from_dict(data: dict, base_dir: Path | None = None) -> Scenario:
             kwargs["vehicle"] = vehicle_from_mapping(merged)
         else:
             raise ConfigError("vehicle", veh, "must be a table or a vehicle file path")
+    tun = data.get("tuning")
+    if isinstance(tun, dict) and "divergence_penalty" in tun:
+        cost = data.get("cost") if isinstance(data.get("cost"), dict) else {}
+        data = {**data, "tuning": {k: v for k, v in tun.items() if k != "divergence_penalty"},
+                "cost": {**cost, "paper_penalty": _legacy_penalty(tun["divergence_penalty"],
+                                                                  cost)}}
     for sec, cls in _SECTIONS.items():
         if sec in data:
             kwargs[sec] = _section_from_mapping(cls, data[sec], sec)
@@ -964,6 +1001,12 @@ def apply_overrides(sc: Scenario, overrides: dict) -> Scenario:
     if not overrides:
         return sc
     data = copy.deepcopy(scenario_to_dict(sc))
+    if LEGACY_PENALTY in overrides:
+        overrides = dict(overrides)
+        pen = _legacy_penalty(overrides.pop(LEGACY_PENALTY),
+                              {"paper_penalty": overrides["cost.paper_penalty"]}
+                              if "cost.paper_penalty" in overrides else None)
+        overrides["cost.paper_penalty"] = pen
     for key, val in overrides.items():
         parts = key.split(".")
         if parts[0] in ("name", "description") and len(parts) == 1:

@@ -106,7 +106,7 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_MAX_RATE] = lim.max_rate_rad_s
     P[K.P_MAX_EST] = lim.max_estimate_factor
     P[K.P_STOP_AT] = np.inf
-    P[K.P_PENALTY] = sc.tuning.divergence_penalty
+    P[K.P_PENALTY] = sc.cost.paper_penalty
     P[K.P_XY_ON] = 1.0
     # the true plant's rotor constants: the vehicle's, unless an uncertainty draw replaces them
     P[K.P_B_PLANT], P[K.P_D_PLANT], P[K.P_JR_PLANT] = v.b, v.d, v.Jr
