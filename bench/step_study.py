@@ -24,11 +24,18 @@ from adaptquad.tuning import run_tuning
 STEPS = (0.25e-3, 0.5e-3, 1e-3, 2e-3, 2.5e-3, 5e-3)
 
 
+def at_step(sc, h):
+    """The scenario with integration step and control period h (tuning flights keep the
+    scenario's control period)."""
+    return sc.replace(**{"simulation.dt_s": h, "simulation.control_period_s": h,
+                         "tuning.dt_s": h})
+
+
 def swarm_study(sc, X, steps):
     costs = {}
     status = {}
     for h in steps:
-        obj = ScenarioObjective(sc, dt=h, early_stop=False)
+        obj = ScenarioObjective(at_step(sc, h), early_stop=False)
         s = obj.evaluate(X)
         costs[h] = s.cost.copy()
         status[h] = s.status_code.copy()
@@ -50,12 +57,12 @@ def swarm_study(sc, X, steps):
 def tuning_study(sc, steps):
     out = []
     for h in steps:
-        s = sc.replace(**{"tuning.dt_s": h})
+        s = at_step(sc, h)
         t0 = time.perf_counter()
         res = run_tuning(tuning_spec(s), ScenarioObjective(s))
         el = time.perf_counter() - t0
         x = np.array([res.best_position])
-        j1ms = float(ScenarioObjective(sc, dt=1e-3, early_stop=False)(x)[0])
+        j1ms = float(ScenarioObjective(at_step(sc, 1e-3), early_stop=False)(x)[0])
         out.append({"dt_s": h, "best_gains": res.best_gains, "best_cost_at_dt": res.best_cost,
                     "best_cost_reflown_1ms": j1ms, "wall_s": el})
     return out

@@ -84,3 +84,40 @@ def test_real_objective_identical_across_executors(tmp_path):
     assert a.to_json_dict() == b.to_json_dict()
     for sa, sb in zip(a.subregions, b.subregions, strict=True):
         assert np.array_equal(sa.pso.history_costs, sb.pso.history_costs)
+
+
+@pytest.mark.parametrize("form", ["paper", "tracking"])
+def test_tune_and_simulate_give_the_same_j(form):
+    """tune's flights keep the scenario's control period (here 5 integration steps) and read
+    the divergence penalty from the cost: the paper-PSO objective, the robust objective and
+    simulate give the same J for the same flight, diverged or not."""
+    from adaptquad.errors import ConfigError
+    from adaptquad.performance import flight_metrics
+    from adaptquad.robust import RobustObjective
+
+    sc = _sc(**{"simulation.duration_s": 2.0, "simulation.control_period_s": 0.005,
+                "cost.form": form, "rotors.limits": False})
+    X = np.array([[0.8193, 0.3193, 0.5686], [2.0, 0.3, 1e6]])
+    names = ("lambda", "gamma1", "k_d")
+    j_pso = ScenarioObjective(sc, early_stop=False)(X)
+    j_robust = RobustObjective(sc, names)(X)
+    sims = [simulate(sc, gains=dict(zip(names, x, strict=True))) for x in X]
+    assert [r.status for r in sims] == ["ok", "diverged"]
+    j_sim = np.array([flight_metrics(r)["index"]["j"] for r in sims])
+    np.testing.assert_allclose(j_pso, j_sim, rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(j_robust, j_pso)
+    # the penalty of the cost's form: paper_penalty (1e9) on eq. 31, penalty (10) on tracking
+    S = sims[1].summary.raw[0]
+    T = sc.simulation.duration_s
+    if form == "paper":
+        added = j_sim[1] - (S[K.S_SIVCL] + S[K.S_SST] + S[K.S_SLRS])
+        assert added == pytest.approx(sc.cost.paper_penalty * (2 - S[K.S_T_END] / T), rel=1e-9)
+    else:
+        added = j_sim[1] - sc.cost.penalty * (2 - S[K.S_T_END] / T)
+        assert 0 < added <= sc.cost.penalty  # the saturated terms
+    # a tuning step that does not divide the control period is refused
+    with pytest.raises(ConfigError, match="tuning.dt_s"):
+        sc.replace(**{"tuning.dt_s": 0.002})
+    # the tuning spec says so when the flights are not at ratio 1 (as before this version)
+    assert tuning_spec(sc).metadata["control_ratio"] == 5
+    assert "control_ratio" not in tuning_spec(_sc()).metadata

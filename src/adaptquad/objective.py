@@ -40,8 +40,7 @@ class ScenarioObjective:
         self.early_stop = tun.early_stop if early_stop is None else bool(early_stop)
         # the kernel's lower bound is that of the paper's J: no early stop for the other forms
         self.early_stop = self.early_stop and scenario.cost.form == "paper"
-        # the control period follows the tuning step (ratio 1), as in the step-size study
-        self.ratio = 1
+        self.ratio = tuning_ratio(scenario, self.dt)  # the scenario's control period
         self.n_steps = int(round(scenario.simulation.duration_s / self.dt))
         base = build_params(scenario, dt=self.dt)
         base[K.P_XY_ON] = 0.0  # x, y feed back into nothing and enter no cost term
@@ -74,7 +73,23 @@ class ScenarioObjective:
         from .performance import scenario_index
 
         S = self.evaluate(X, pbest)
-        return scenario_index(S.raw, self.scenario, control_period=self.dt * self.ratio)
+        return scenario_index(S.raw, self.scenario,
+                              control_period=self.scenario.simulation.control_period_s)
+
+
+def tuning_ratio(sc: Scenario, dt: float) -> int:
+    """Integration steps of ``dt`` per control period of the scenario: tuning flights keep the
+    scenario's control period (``simulation.control_period_s``), so they are the flights
+    ``simulate`` flies when ``dt`` is ``simulation.dt_s``."""
+    from .errors import ConfigError
+    from .scenario import control_ratio
+
+    tc = sc.simulation.control_period_s
+    ratio = control_ratio(tc, dt)
+    if ratio is None:
+        raise ConfigError("tuning.dt_s", dt, f"must divide simulation.control_period_s = {tc} s "
+                          "into whole steps")
+    return ratio
 
 
 def tuning_spec(sc: Scenario):
@@ -88,6 +103,11 @@ def tuning_spec(sc: Scenario):
     d = scenario_to_dict(sc)
     d["tuning"] = {k: v for k, v in d["tuning"].items() if k != "chunk_size"}
     digest = hashlib.sha256(to_toml(d).encode()).hexdigest()[:16]
+    meta = {"scenario": sc.name, "scenario_sha256": digest, "dt_s": t.dt_s,
+            "early_stop": t.early_stop}
+    ratio = tuning_ratio(sc, t.dt_s)
+    if ratio != 1:  # older versions flew every tuning flight at ratio 1: not the same spec
+        meta["control_ratio"] = ratio
     return TuningSpec(
         names=list(t.parameters),
         lower=list(t.lower),
@@ -101,8 +121,7 @@ def tuning_spec(sc: Scenario):
         xi2=t.xi2,
         seed=t.seed,
         chunk_size=t.chunk_size,
-        metadata={"scenario": sc.name, "scenario_sha256": digest, "dt_s": t.dt_s,
-                  "early_stop": t.early_stop},
+        metadata=meta,
     )
 
 

@@ -91,7 +91,10 @@ class RobustObjective:
         t = sc.tuning
         self.sc = sc
         self.names = list(names)
+        from .objective import tuning_ratio
+
         self.dt = float(t.dt_s)
+        self.ratio = tuning_ratio(sc, self.dt)  # the scenario's control period
         self.n_steps = int(round(sc.simulation.duration_s / self.dt))
         self.aggregate = t.aggregate if aggregate is None else aggregate
         seed = t.seed if seed is None else seed
@@ -120,13 +123,14 @@ class RobustObjective:
         n = X.shape[0]
         P = np.tile(self.base, (n, 1))
         set_design(P, self.sc, self.names, np.repeat(X, self.k, axis=0))
-        tasks = [(P[a:a + ROWS_PER_TASK], self.dt, 1, self.n_steps)
+        tasks = [(P[a:a + ROWS_PER_TASK], self.dt, self.ratio, self.n_steps)
                  for a in range(0, P.shape[0], ROWS_PER_TASK)]
         out: list[Any] = [None] * len(tasks)
         for i, S in self.executor.map_unordered(_fly_rows, tasks):
             out[i] = S
         raw = np.concatenate(out)
-        return scenario_index(raw, self.sc, control_period=self.dt).reshape(n, self.k)
+        tc = self.sc.simulation.control_period_s
+        return scenario_index(raw, self.sc, control_period=tc).reshape(n, self.k)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         J = self.flights(X)
@@ -149,7 +153,7 @@ class _Run:
 
 def _spec(sc: Scenario) -> dict:
     t = sc.tuning
-    return {"scenario": sc.name, "scenario_sha256": json_digest(scenario_to_dict(sc)),
+    spec = {"scenario": sc.name, "scenario_sha256": json_digest(scenario_to_dict(sc)),
             "method": t.method, "budget": t.budget, "samples": t.samples,
             "aggregate": t.aggregate, "seed": t.seed, "popsize": t.popsize,
             "parameters": list(t.parameters), "lower": list(t.lower), "upper": list(t.upper),
@@ -157,6 +161,10 @@ def _spec(sc: Scenario) -> dict:
             "validation_samples": t.validation_samples, "validate_top": t.validate_top,
             "rescore_top": t.rescore_top, "rescore_samples": t.rescore_samples,
             "starts": t.starts}
+    tc, dt = sc.simulation.control_period_s, t.dt_s
+    if abs(tc - dt) > 1e-12 * tc:  # older versions flew the training flights at ratio 1
+        spec["control_period_s"] = tc
+    return spec
 
 
 def check_budget(sc: Scenario, validate: bool = True) -> int:

@@ -92,6 +92,15 @@ def _legacy_penalty(value: Any, cost: dict | None) -> float:
     return pen
 
 
+def control_ratio(control_period: float, dt: float) -> int | None:
+    """Integration steps per control period, or None unless it is a whole number >= 1."""
+    ratio = _whole_steps(control_period, dt)
+    if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) \
+            or round(ratio) < 1:
+        return None
+    return int(round(ratio))
+
+
 def _whole_steps(span: float, step: float) -> float:
     """span / step, or inf when it overflows."""
     n = span / step
@@ -185,9 +194,8 @@ class Simulation:
             raise ConfigError("simulation.dt_s", self.dt_s,
                               f"duration_s / dt_s = {steps:.3g} steps; at most {MAX_STEPS:.0e} "
                               "steps per flight are allowed")
-        ratio = _whole_steps(tc, dt)
-        if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) \
-                or round(ratio) < 1:
+        ratio = control_ratio(tc, dt)
+        if ratio is None:
             raise ConfigError("simulation.control_period_s", self.control_period_s,
                               f"must be an integer multiple (>= 1) of dt_s = {dt}")
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
@@ -197,7 +205,7 @@ class Simulation:
                 or self.record_every < 1:
             raise ConfigError("simulation.record_every", self.record_every,
                               "must be an integer >= 1")
-        n_ctrl = -(-int(round(steps)) // int(round(ratio)))
+        n_ctrl = -(-int(round(steps)) // ratio)
         if self.record_every > n_ctrl:
             raise ConfigError("simulation.record_every", self.record_every,
                               f"must be <= the number of control samples, duration_s / "
@@ -776,6 +784,11 @@ class Scenario:
             raise ConfigError("tuning.dt_s", tdt,
                               f"must divide simulation.duration_s = {d} s into whole steps "
                               f"(it gives {steps:.6g})")
+        tc = self.simulation.control_period_s
+        if control_ratio(tc, tdt) is None:
+            raise ConfigError("tuning.dt_s", tdt,
+                              f"must divide simulation.control_period_s = {tc} s into whole "
+                              "steps (the tuning flights keep the scenario's control period)")
         lim = self.limits
         ini = self.initial
         if max(abs(ini.attitude_deg[0]), abs(ini.attitude_deg[1])) >= lim.max_angle_deg:
