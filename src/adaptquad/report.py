@@ -9,13 +9,12 @@ its results as it finishes; running again on the same folder resumes the tuning 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .fileio import write_atomic
-from .scenario import OUTPUTS, load_scenario
+from .scenario import OUTPUTS, Tuning, load_scenario
 
 # Table 2 of the paper, as printed (the 4th line of row 1 is missing in the paper; row 2's
 # 4th line is printed in row 3's first line; see docs/paper-deviations.md).
@@ -40,22 +39,31 @@ PAPER_TABLE2 = [
 SIM1_WINDOWS = {"5-20 s": (5.0, 20.0)}
 
 
-@dataclass(frozen=True)
-class Budget:
-    """PSO budget of one tuning run."""
+# The reproduction's budget is a [tuning] section (scenario.Tuning, the one budget type): its
+# subregion-PSO fields are set on the Table 2 runs, its robust-tuning fields on the "Tuning beyond
+# the paper" runs. PAPER_BUDGET is the paper's (and the built-in scenarios'); QUICK_BUDGET a
+# first look.
+PSO_FIELDS = ("subregions", "particles", "iterations")
+ROBUST_FIELDS = ("budget", "validation_samples", "rescore_top", "rescore_samples")
+PAPER_BUDGET = Tuning(subregions=5, particles=8, iterations=100, budget=30_000,
+                      validation_samples=1000, rescore_top=16, rescore_samples=256)
+QUICK_BUDGET = Tuning(subregions=2, particles=8, iterations=15, budget=6000,
+                      validation_samples=300, rescore_top=8, rescore_samples=128)
+ROBUST_SAMPLES = 1000  # Monte-Carlo samples of the robustness section
 
-    subregions: int = 5
-    particles: int = 8
-    iterations: int = 100
-    robust_samples: int = 1000  # Monte-Carlo samples of the robustness section
-    tune_budget: int = 30_000  # flights per method in "Tuning beyond the paper"
-    tune_validation: int = 1000
-    tune_rescore: tuple = (16, 256)  # racing stage: candidates x samples
+
+def with_budget(sc, budget: Tuning, names: tuple[str, ...]):
+    """``sc`` with the ``names`` fields of its [tuning] section taken from ``budget``."""
+    return sc.replace(**{f"tuning.{n}": getattr(budget, n) for n in names})
 
 
-PAPER_BUDGET = Budget()
-QUICK_BUDGET = Budget(subregions=2, particles=8, iterations=15, tune_budget=6000,
-                      tune_validation=300, tune_rescore=(8, 128))
+def budget_text(b: Tuning, robust_samples: int = ROBUST_SAMPLES) -> str:
+    """The reproduction's budget in words (REPORT.md)."""
+    return (f"{b.subregions}^3 subregions x {b.particles} particles x {b.iterations + 1} swarm "
+            f"evaluations per Table 2 tuning run; {b.budget} flights per robust tuning run (the "
+            f"best {b.rescore_top} candidates re-scored on {b.rescore_samples} samples, "
+            f"validated on {b.validation_samples} held-out samples); {robust_samples} "
+            "Monte-Carlo samples per robustness configuration")
 
 
 def _fmt(x, digits=4) -> str:
@@ -137,7 +145,7 @@ def _load(name: str):
 
 
 def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progress: bool = True,
-              force: bool = False, budget: Budget | None = None,
+              force: bool = False, budget: Tuning | None = None,
               settings: tuple[int, ...] = (0, 1, 2, 3), workers: int | None = None) -> Path:
     """Run the whole reproduction into ``out_dir``; return the path of REPORT.md.
 
@@ -154,7 +162,7 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
     return path
 
 
-def _reproduce(out: Path, quick: bool, progress: bool, budget: Budget | None,
+def _reproduce(out: Path, quick: bool, progress: bool, budget: Tuning | None,
                settings: tuple[int, ...], workers: int | None) -> Path:
     from . import plots
     from .objective import tune_scenario
@@ -218,10 +226,8 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Budget | None,
         for idx in settings:
             paper = PAPER_TABLE2[idx]
             a, b, c = paper["weights"]
-            sc = sc3.replace(**{"cost.a": float(a), "cost.b": float(b), "cost.c": float(c),
-                                "tuning.subregions": budget.subregions,
-                                "tuning.particles": budget.particles,
-                                "tuning.iterations": budget.iterations})
+            sc = with_budget(sc3.replace(**{"cost.a": float(a), "cost.b": float(b),
+                                            "cost.c": float(c)}), budget, PSO_FIELDS)
             tdir = out / "table2" / f"setting-{idx + 1}"
             res = tune_scenario(sc, tdir, workers=workers, force=False,
                                 progress=bar.subregions(f"Table 2 row {idx + 1}"))
@@ -237,10 +243,8 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Budget | None,
             rows.append((idx, paper, resd, mb, _landmarks(sc, paper)))
             bar.step(f"best flight {idx + 1}")
         # the normalised index (errata 16): each term divided by a reference value
-        scn = sc3.replace(**{"cost.normalise": True, **normalised_refs(sc3),
-                             "tuning.subregions": budget.subregions,
-                             "tuning.particles": budget.particles,
-                             "tuning.iterations": budget.iterations})
+        scn = with_budget(sc3.replace(**{"cost.normalise": True, **normalised_refs(sc3)}),
+                          budget, PSO_FIELDS)
         ndir = out / "table2" / "normalised"
         resn = tune_scenario(scn, ndir, workers=workers, force=False,
                              progress=bar.subregions("normalised index"))
@@ -252,7 +256,7 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Budget | None,
         bar.step("normalised index")
         sections.append(_sim3_section(m3p, m3p_nd, rows, budget))
         sections.append(_normalised_section(scn, resnd, mn, _landmarks(scn, None)))
-        sections.append(_robustness_section(out, figdir, budget.robust_samples))
+        sections.append(_robustness_section(out, figdir, ROBUST_SAMPLES))
         bar.step("robustness")
         sections.append(_tuning_section(out, figdir, budget))
         bar.step("tuning beyond the paper")
@@ -327,15 +331,12 @@ def _robustness_section(out: Path, figdir: Path, n: int) -> str:
 TUNING_METHODS = ("cmaes", "de", "spso", "random", "paper-pso")
 
 
-def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
+def _tuning_section(out: Path, figdir: Path, budget: Tuning) -> str:
     """Robust tuning on sim3-uncertain: every method at the same flight budget, validated on
     the same held-out samples, against the paper's row-1 gains."""
     from .robust import describe, tune_robust
 
-    base = _load("sim3-uncertain").replace(**{
-        "tuning.budget": budget.tune_budget, "tuning.validation_samples": budget.tune_validation,
-        "tuning.rescore_top": budget.tune_rescore[0],
-        "tuning.rescore_samples": budget.tune_rescore[1]})
+    base = with_budget(_load("sim3-uncertain"), budget, ROBUST_FIELDS)
     from .robust import ablation
 
     rows, hist = [], {}
@@ -359,14 +360,14 @@ def _tuning_section(out: Path, figdir: Path, budget: Budget) -> str:
         hist, "Best-so-far against flights, sim3-uncertain"), figdir / "tuning_history.png")
     t = base.tuning
     lines = ["## Tuning beyond the paper", "",
-             f"`adaptquad tune sim3-uncertain --method M --budget {budget.tune_budget}` for "
+             f"`adaptquad tune sim3-uncertain --method M --budget {budget.budget}` for "
              f"each method over sim3-uncertain's search space ({', '.join(t.parameters)}: the "
              f"gains on a log scale in [{t.lower[0]:g}, {t.upper[0]:g}] and four design "
              f"choices, docs/tuning.md), each candidate scored by the mean of the "
              f"tracking index (docs/tuning.md) over {t.samples} training samples of the "
-             f"uncertainty (stream 1), the best {budget.tune_rescore[0]} re-scored on "
-             f"{budget.tune_rescore[1]}, the best {t.validate_top} of those validated on "
-             f"{budget.tune_validation} held-out samples (stream 2), all on the same samples. "
+             f"uncertainty (stream 1), the best {budget.rescore_top} re-scored on "
+             f"{budget.rescore_samples}, the best {t.validate_top} of those validated on "
+             f"{budget.validation_samples} held-out samples (stream 2), all on the same samples. "
              "The study over seeds behind the default method: docs/tuning.md.", "",
              "| method | flights | validated mean J | CVaR95 | success | diverged | chosen "
              "|", "| --- | --- | --- | --- | --- | --- | --- |"]
@@ -462,7 +463,7 @@ def _sim2_section(r_on, m_on, r_off, m_off) -> str:
     return "\n".join(lines)
 
 
-def _sim3_section(m3p, m3p_nd, rows, budget: Budget) -> str:
+def _sim3_section(m3p, m3p_nd, rows, budget: Tuning) -> str:
     lines = ["## Simulation 3 and Table 2: PSO tuning under rotor limits", "",
              f"Budget per weight setting: {budget.subregions}^3 subregions x "
              f"{budget.particles} particles x {budget.iterations + 1} swarm evaluations. "
@@ -563,12 +564,12 @@ def _normalised_section(scn, resd, m, lm) -> str:
     return "\n".join(lines)
 
 
-def _report_text(sections: list[str], budget: Budget, elapsed: float) -> str:
+def _report_text(sections: list[str], budget: Tuning, elapsed: float) -> str:
     from . import __version__
 
     head = [f"# adaptquad {__version__}: reproduction of the paper", "",
             "\"Robust Optimal Adaptive Trajectory Tracking Control of Quadrotor Helicopter\", "
             "with the corrections in docs/paper-deviations.md.", "",
-            f"Wall time: {elapsed:.0f} s. Tuning budget: {budget}.", ""]
+            f"Wall time: {elapsed:.0f} s. Budget: {budget_text(budget)}.", ""]
     return "\n".join(head) + "\n" + "\n\n".join(sections) + "\n"
 
