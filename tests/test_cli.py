@@ -483,3 +483,34 @@ def test_divergence_penalty_old_name_is_cost_paper_penalty(tmp_path, capsys):
     assert main(["simulate", "hover", *FAST, "--set", "tuning.divergence_penalty=2e9",
                  "--set", "cost.paper_penalty=1e9", "--out", str(tmp_path / "c")]) == 2
     assert "keep only that one" in capsys.readouterr().err
+
+
+def test_user_facing_text_has_no_python_reprs():
+    """Error messages show arrays and numpy numbers as plain numbers; REPORT.md states the
+    budget in words (it printed ``Budget(subregions=5, ...)``)."""
+    import numpy as np
+
+    from adaptquad.errors import ConfigError
+    from adaptquad.report import PAPER_BUDGET, PSO_FIELDS, QUICK_BUDGET, _report_text, with_budget
+    from adaptquad.scenario import Initial
+
+    msgs = [str(ConfigError("initial.position_m", np.zeros(3), "must be ...")),
+            str(ConfigError("gains", [np.float64(1.5), np.int64(2)], "must be ..."))]
+    for bad in ({"position_m": np.zeros(2)}, {"attitude_deg": np.array([95.0, 0.0, 0.0])}):
+        with pytest.raises(ConfigError) as exc:
+            Initial(**bad)
+        msgs.append(str(exc.value))
+    with pytest.raises(ConfigError) as exc:
+        load_scenario("hover").replace(**{"initial.attitude_deg": np.array([95.0, 0.0, 0.0])})
+    msgs.append(str(exc.value))
+    for m in msgs:
+        assert "array(" not in m and "np." not in m and "float64" not in m, m
+    assert msgs[0].startswith("initial.position_m = [0.0, 0.0, 0.0]:")
+    assert "[1.5, 2]" in msgs[1]
+    for b in (PAPER_BUDGET, QUICK_BUDGET):
+        head = _report_text([], b, 1.0).split("\n\n")[0]
+        assert "Tuning(" not in head and "Budget(" not in head and "=" not in head, head
+    assert "5^3 subregions x 8 particles x 101 swarm evaluations" in _report_text(
+        [], PAPER_BUDGET, 1.0)
+    t = with_budget(load_scenario("sim3"), QUICK_BUDGET, PSO_FIELDS).tuning
+    assert (t.subregions, t.particles, t.iterations) == (2, 8, 15)

@@ -43,10 +43,20 @@ class WorkerStartError(AdaptquadError):
 MAX_VALUE_REPR = 120
 
 
+def _plain(value: object) -> object:
+    """Arrays and numpy numbers as plain lists and numbers (no ``array([...])`` in messages)."""
+    if hasattr(value, "tolist") and type(value).__module__ == "numpy":
+        value = value.tolist()
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
 def _short_repr(value: object) -> str:
-    """``repr(value)``, cut to MAX_VALUE_REPR characters (a message stays one readable line)."""
+    """The value as a user reads it (numbers, lists of numbers, quoted strings), cut to
+    MAX_VALUE_REPR characters (a message stays one readable line)."""
     try:
-        text = repr(value)
+        text = repr(_plain(value))
     except RecursionError:  # pragma: no cover - inputs are depth-checked before they get here
         text = f"<{type(value).__name__} nested too deeply>"
     if len(text) > MAX_VALUE_REPR:
