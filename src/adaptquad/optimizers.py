@@ -658,12 +658,9 @@ class CMAES(Optimizer):
             raise ConfigError(
                 "tuning.cma_options", sorted(extra), f"{clash} are set by the wrapper"
             )
-        try:
-            import cma  # noqa: F401
+        import cma
 
-            unknown = sorted(set(extra) - set(cma.CMAOptions()))
-        except ImportError:  # pragma: no cover - cma is a dependency
-            unknown = []
+        unknown = sorted(set(extra) - set(cma.CMAOptions()))
         if unknown:
             raise ConfigError("tuning.cma_options", sorted(extra), f"unknown cma options {unknown}")
         return {
