@@ -514,3 +514,15 @@ def test_user_facing_text_has_no_python_reprs():
         [], PAPER_BUDGET, 1.0)
     t = with_budget(load_scenario("sim3"), QUICK_BUDGET, PSO_FIELDS).tuning
     assert (t.subregions, t.particles, t.iterations) == (2, 8, 15)
+
+
+def test_tune_refuses_a_step_that_does_not_divide_the_control_period(tmp_path, capsys):
+    """tune keeps the scenario's control period: tuning.dt_s must divide it (checked before
+    the output folder is claimed); simulate does not care."""
+    sets = ["--set", "simulation.duration_s=1.0", "--set", "simulation.control_period_s=0.005",
+            "--set", "tuning.dt_s=0.002"]
+    for scenario in ("hover", "sim3"):  # robust and paper-PSO paths
+        out = tmp_path / scenario
+        assert main(["tune", scenario, *sets, "--out", str(out)]) == 2
+        assert "tuning.dt_s" in capsys.readouterr().err and not out.exists()
+    assert main(["simulate", "hover", *sets, "--out", str(tmp_path / "s")]) == 0

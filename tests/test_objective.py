@@ -115,9 +115,11 @@ def test_tune_and_simulate_give_the_same_j(form):
     else:
         added = j_sim[1] - sc.cost.penalty * (2 - S[K.S_T_END] / T)
         assert 0 < added <= sc.cost.penalty  # the saturated terms
-    # a tuning step that does not divide the control period is refused
-    with pytest.raises(ConfigError, match="tuning.dt_s"):
-        sc.replace(**{"tuning.dt_s": 0.002})
+    # a tuning step that does not divide the control period is refused when tuning
+    bad = sc.replace(**{"tuning.dt_s": 0.002})
+    for make in (lambda: ScenarioObjective(bad), lambda: RobustObjective(bad, names)):
+        with pytest.raises(ConfigError, match="tuning.dt_s"):
+            make()
     # the tuning spec says so when the flights are not at ratio 1 (as before this version)
     assert tuning_spec(sc).metadata["control_ratio"] == 5
     assert "control_ratio" not in tuning_spec(_sc()).metadata

@@ -330,6 +330,9 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", args.workers, "must be an integer >= 1")
     out = _out_dir(args, Path("adaptquad-out") / f"{sc.name}-tune")
+    from .objective import tuning_ratio
+
+    tuning_ratio(sc, sc.tuning.dt_s)  # before the folder is touched
     if sc.tuning.robust:
         return _tune_robust(args, con, argv, sc, out)
     from .objective import check_tuning_memory, tune_scenario

@@ -80,7 +80,9 @@ class ScenarioObjective:
 def tuning_ratio(sc: Scenario, dt: float) -> int:
     """Integration steps of ``dt`` per control period of the scenario: tuning flights keep the
     scenario's control period (``simulation.control_period_s``), so they are the flights
-    ``simulate`` flies when ``dt`` is ``simulation.dt_s``."""
+    ``simulate`` flies when ``dt`` is ``simulation.dt_s``. ConfigError naming tuning.dt_s
+    unless ``dt`` divides the control period (checked when tuning, so that a scenario with a
+    shorter control period can still be simulated)."""
     from .errors import ConfigError
     from .scenario import control_ratio
 
@@ -88,7 +90,7 @@ def tuning_ratio(sc: Scenario, dt: float) -> int:
     ratio = control_ratio(tc, dt)
     if ratio is None:
         raise ConfigError("tuning.dt_s", dt, f"must divide simulation.control_period_s = {tc} s "
-                          "into whole steps")
+                          "into whole steps (tuning flights keep the scenario's control period)")
     return ratio
 
 

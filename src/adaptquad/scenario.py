@@ -784,11 +784,6 @@ class Scenario:
             raise ConfigError("tuning.dt_s", tdt,
                               f"must divide simulation.duration_s = {d} s into whole steps "
                               f"(it gives {steps:.6g})")
-        tc = self.simulation.control_period_s
-        if control_ratio(tc, tdt) is None:
-            raise ConfigError("tuning.dt_s", tdt,
-                              f"must divide simulation.control_period_s = {tc} s into whole "
-                              "steps (the tuning flights keep the scenario's control period)")
         lim = self.limits
         ini = self.initial
         if max(abs(ini.attitude_deg[0]), abs(ini.attitude_deg[1])) >= lim.max_angle_deg:
