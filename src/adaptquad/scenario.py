@@ -494,10 +494,11 @@ class Cost:
     w_settle mean_i T_s,i / T + w_limits sum_r IVCL_r / (w_max T) + w_energy sum_r LRC_r /
     (4 w_hover^2 T), + penalty (2 - t_div / T) for a diverged flight.
 
-Divergence: each form has its own penalty, read from here by ``simulate``, ``montecarlo`` and
-``tune`` alike: the paper form adds ``paper_penalty`` (2 - t_div / T) to eq. 31 (the kernel's
-J, reported as ``cost.j`` for every form) and reports 3 x ``paper_penalty`` for a J that
-overflows; the tracking form saturates at ``penalty`` and adds ``penalty`` (2 - t_div / T).
+    Divergence: each form has its own penalty, read from here by ``simulate``, ``montecarlo``
+    and ``tune`` alike: the paper form adds ``paper_penalty`` (2 - t_div / T) to eq. 31 (the
+    kernel's J, reported as ``cost.j`` for every form) and reports 3 x ``paper_penalty`` for a J
+    that overflows; the tracking form saturates at ``penalty`` and adds ``penalty``
+    (2 - t_div / T).
 
     Settling (eq. 29): the last control sample at which |e_i| exceeds the band; relative mode:
     band * |e_i(0)| (abs_tol where e_i(0) = 0), absolute mode: abs_tol (m for z, rad for angles,
@@ -926,8 +927,8 @@ def scenario_from_dict(data: dict, base_dir: Path | None = None) -> Scenario:
         else:
             raise ConfigError("vehicle", veh, "must be a table or a vehicle file path")
     tun = data.get("tuning")
-    if isinstance(tun, dict) and "divergence_penalty" in tun:
-        cost = data.get("cost") if isinstance(data.get("cost"), dict) else {}
+    cost = data.get("cost", {})
+    if isinstance(tun, dict) and "divergence_penalty" in tun and isinstance(cost, dict):
         data = {**data, "tuning": {k: v for k, v in tun.items() if k != "divergence_penalty"},
                 "cost": {**cost, "paper_penalty": _legacy_penalty(tun["divergence_penalty"],
                                                                   cost)}}
