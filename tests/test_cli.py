@@ -339,19 +339,6 @@ def test_write_flight_refuses_to_overwrite_and_writes_figures(tmp_path, monkeypa
     write_flight(r, d, force=True)
 
 
-def test_write_flight_without_plots_warns(tmp_path, monkeypatch):
-    from adaptquad.results import write_flight
-    from adaptquad.scenario import apply_overrides
-    from adaptquad.simulate import simulate
-
-    monkeypatch.setitem(sys.modules, "adaptquad.plots", types.SimpleNamespace())
-    warnings: list[str] = []
-    r = simulate(apply_overrides(load_scenario("hover"), {"simulation.duration_s": 0.2}))
-    d = write_flight(r, tmp_path / "f", warn=warnings.append)
-    assert len(warnings) == 1 and "figures" in warnings[0]
-    assert not list(d.glob("*.png"))
-
-
 # --------------------------------------------------------------- tune / reproduce / bench
 TINY_TUNE = ["--set", "simulation.duration_s=0.5", "--subregions", "1", "--particles", "2",
              "--iterations", "1", "--seed", "3"]
@@ -383,8 +370,11 @@ def test_tune_passes_settings(tmp_path, monkeypatch, capsys):
     seen = {}
 
     class Res:
+        best_gains = {"lambda": 1.0}
+        best_cost = 2.0
+
         def to_json_dict(self):
-            return {"best_gains": {"lambda": 1.0}, "best_cost": 2.0}
+            return {"best_gains": self.best_gains, "best_cost": self.best_cost}
 
     def fake(sc, out_dir, workers=None, dask=None, progress=None, force=False):
         seen.update(sc=sc, out_dir=out_dir, workers=workers, dask=dask, force=force,
@@ -446,18 +436,19 @@ def test_bench_text(monkeypatch, capsys):
 
     seen = {}
 
-    def fake(n_flights=256, as_json=False):
-        seen.update(n_flights=n_flights, as_json=as_json)
+    def fake(n_flights=256):
+        seen.update(n_flights=n_flights)
         return {"n_flights": n_flights, "flight_steps_per_s": 1.0e6}
 
     monkeypatch.setattr(adaptquad.bench, "run_bench", fake)
-    monkeypatch.setattr(adaptquad.bench, "format_report", lambda d: f"flights {d['n_flights']}\n",
-                        raising=False)
+    monkeypatch.setattr(adaptquad.bench, "format_report", lambda d: f"flights {d['n_flights']}\n")
     assert main(["bench", "--flights", "7"]) == 0
-    assert seen == {"n_flights": 7, "as_json": False}
+    assert seen == {"n_flights": 7}
     assert capsys.readouterr().out.strip() == "flights 7"
+    assert main(["bench", "--flights", "7", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"n_flights": 7, "flight_steps_per_s": 1.0e6}
     assert main(["-q", "bench", "--flights", "7", "--json"]) == 0
-    assert seen["as_json"] is True and capsys.readouterr().out == ""
+    assert capsys.readouterr().out == ""
 
 
 @pytest.mark.slow
@@ -474,3 +465,67 @@ def test_reproduce_quick_real(tmp_path, capsys):
     # a finished reproduction is not overwritten without --force
     assert main(["reproduce", "--quick", "--out", str(out)]) == 2
     _one_error(capsys, "force")
+
+
+def test_divergence_penalty_old_name_is_cost_paper_penalty(tmp_path, capsys):
+    """tuning.divergence_penalty (file or --set) is read as cost.paper_penalty, with a
+    deprecation warning; the resolved scenario has only the new name."""
+    f = tmp_path / "old.toml"
+    f.write_text('name = "old"\n[simulation]\nduration_s = 0.5\n[tuning]\n'
+                 'divergence_penalty = 5e8\n')
+    assert main(["simulate", str(f), "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert "tuning.divergence_penalty is deprecated" in err and "cost.paper_penalty" in err
+    text = (tmp_path / "a" / "scenario.toml").read_text()
+    assert "divergence_penalty" not in text
+    assert load_scenario(str(tmp_path / "a" / "scenario.toml")).cost.paper_penalty == 5e8
+    assert main(["simulate", "hover", *FAST, "--set", "tuning.divergence_penalty=2e9",
+                 "--out", str(tmp_path / "b")]) == 0
+    assert "deprecated" in capsys.readouterr().err
+    assert load_scenario(str(tmp_path / "b" / "scenario.toml")).cost.paper_penalty == 2e9
+    assert main(["simulate", "hover", *FAST, "--set", "tuning.divergence_penalty=2e9",
+                 "--set", "cost.paper_penalty=1e9", "--out", str(tmp_path / "c")]) == 2
+    assert "keep only that one" in capsys.readouterr().err
+
+
+def test_user_facing_text_has_no_python_reprs():
+    """Error messages show arrays and numpy numbers as plain numbers; REPORT.md states the
+    budget in words (it printed ``Budget(subregions=5, ...)``)."""
+    import numpy as np
+
+    from adaptquad.errors import ConfigError
+    from adaptquad.report import PAPER_BUDGET, PSO_FIELDS, QUICK_BUDGET, _report_text, with_budget
+    from adaptquad.scenario import Initial
+
+    msgs = [str(ConfigError("initial.position_m", np.zeros(3), "must be ...")),
+            str(ConfigError("gains", [np.float64(1.5), np.int64(2)], "must be ..."))]
+    for bad in ({"position_m": np.zeros(2)}, {"attitude_deg": np.array([95.0, 0.0, 0.0])}):
+        with pytest.raises(ConfigError) as exc:
+            Initial(**bad)
+        msgs.append(str(exc.value))
+    with pytest.raises(ConfigError) as exc:
+        load_scenario("hover").replace(**{"initial.attitude_deg": np.array([95.0, 0.0, 0.0])})
+    msgs.append(str(exc.value))
+    for m in msgs:
+        assert "array(" not in m and "np." not in m and "float64" not in m, m
+    assert msgs[0].startswith("initial.position_m = [0.0, 0.0, 0.0]:")
+    assert "[1.5, 2]" in msgs[1]
+    for b in (PAPER_BUDGET, QUICK_BUDGET):
+        head = _report_text([], b, 1.0).split("\n\n")[0]
+        assert "Tuning(" not in head and "Budget(" not in head and "=" not in head, head
+    assert "5^3 subregions x 8 particles x 101 swarm evaluations" in _report_text(
+        [], PAPER_BUDGET, 1.0)
+    t = with_budget(load_scenario("sim3"), QUICK_BUDGET, PSO_FIELDS).tuning
+    assert (t.subregions, t.particles, t.iterations) == (2, 8, 15)
+
+
+def test_tune_refuses_a_step_that_does_not_divide_the_control_period(tmp_path, capsys):
+    """tune keeps the scenario's control period: tuning.dt_s must divide it (checked before
+    the output folder is claimed); simulate does not care."""
+    sets = ["--set", "simulation.duration_s=1.0", "--set", "simulation.control_period_s=0.005",
+            "--set", "tuning.dt_s=0.002"]
+    for scenario in ("hover", "sim3"):  # robust and paper-PSO paths
+        out = tmp_path / scenario
+        assert main(["tune", scenario, *sets, "--out", str(out)]) == 2
+        assert "tuning.dt_s" in capsys.readouterr().err and not out.exists()
+    assert main(["simulate", "hover", *sets, "--out", str(tmp_path / "s")]) == 0

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import json
 import signal
 import sys
 from collections.abc import Callable
@@ -216,7 +215,7 @@ def _warn_fallback_cost(result, con: _Console) -> None:
     terms = float(S[K.S_SIVCL]) + float(S[K.S_SST]) + float(S[K.S_SLRS])
     if result.status_code == K.ST_OK and not math.isfinite(terms):
         con.warn(f"a term of J overflowed in this flight; J is reported as 3 x "
-                 f"tuning.divergence_penalty = {result.cost:.6g}")
+                 f"cost.paper_penalty = {result.cost:.6g}")
 
 
 def _cmd_montecarlo(args, con: _Console, argv: list[str]) -> int:
@@ -280,8 +279,9 @@ def _gains_text(g: dict) -> str:
 
 
 def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
+    from .fileio import write_json
     from .outdir import open_output
-    from .results import now_iso, provenance, write_json
+    from .results import now_iso, provenance
     from .robust import check_budget, tune_robust
 
     check_budget(sc)  # before the folder is touched
@@ -317,8 +317,9 @@ def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
 
 
 def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
+    from .fileio import write_json
     from .outdir import open_output
-    from .results import now_iso, provenance, write_json
+    from .results import now_iso, provenance
 
     sets = parse_sets(args.set)
     for flag in _TUNING_FLAGS:
@@ -329,6 +330,9 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", args.workers, "must be an integer >= 1")
     out = _out_dir(args, Path("adaptquad-out") / f"{sc.name}-tune")
+    from .objective import tuning_ratio
+
+    tuning_ratio(sc, sc.tuning.dt_s)  # before the folder is touched
     if sc.tuning.robust:
         return _tune_robust(args, con, argv, sc, out)
     from .objective import check_tuning_memory, tune_scenario
@@ -350,11 +354,9 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
                    provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
                               started=started))
         claim.complete()
-    gains = data.get("best_gains") if isinstance(data, dict) else None
-    cost = data.get("best_cost") if isinstance(data, dict) else None
-    gains_text = ", ".join(f"{k} = {v:.6g}" for k, v in gains.items()) if gains else "?"
-    cost_text = f"{cost:.6g}" if isinstance(cost, int | float) else str(cost)
-    con.out(f"{sc.name}: best J = {cost_text} at {gains_text} -> {out / 'result.json'}")
+    gains_text = ", ".join(f"{k} = {v:.6g}" for k, v in result.best_gains.items())
+    con.out(f"{sc.name}: best J = {result.best_cost:.6g} at {gains_text} -> "
+            f"{out / 'result.json'}")
     return 0
 
 
@@ -372,19 +374,17 @@ def _cmd_bench(args, con: _Console, argv: list[str]) -> int:
         raise ConfigError("--flights", args.flights, "must be an integer >= 1")
     from . import bench
 
-    if args.flights is not None and hasattr(bench, "check_bench_memory"):
-        bench.check_bench_memory(args.flights, "--flights")
-    kwargs: dict[str, Any] = {"as_json": args.json}
+    kwargs: dict[str, Any] = {}
     if args.flights is not None:
+        bench.check_bench_memory(args.flights, "--flights")
         kwargs["n_flights"] = args.flights
     data = bench.run_bench(**kwargs)
     if args.json:
-        con.out(json.dumps(data, indent=2, default=str))
-    elif hasattr(bench, "format_report"):
-        con.out(bench.format_report(data).rstrip("\n"))
+        from .fileio import json_text
+
+        con.out(json_text(data).rstrip("\n"))
     else:
-        for k, v in data.items():
-            con.out(f"{k}: {v}")
+        con.out(bench.format_report(data).rstrip("\n"))
     return 0
 
 
@@ -567,12 +567,6 @@ def main(argv: list[str] | None = None) -> int:
     except AdaptquadError as exc:  # ConfigError, ResultExistsError, ...
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    except ModuleNotFoundError as exc:
-        if not (exc.name or "").startswith("adaptquad"):
-            raise
-        print(f"{PROG}: error: the '{args.command}' command needs {exc.name}, which is not "
-              "available in this installation", file=sys.stderr)
-        return 1
     except KeyboardInterrupt as exc:
         why = f" ({exc.args[0]})" if isinstance(exc, _Terminated) and exc.args else ""
         print(f"{PROG}: interrupted{why}; results written so far are kept and a rerun resumes "

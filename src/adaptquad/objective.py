@@ -11,8 +11,10 @@ reaches the particle's personal best, the PSO cannot accept the flight (a person
 only on a strictly lower cost), so the kernel stops it and reports the bound. The PSO's
 decisions are unchanged; ``tests/test_objective.py`` checks it on a seeded run.
 
-Diverged flights get a finite penalty: J = (terms so far, with every output unsettled)
-+ divergence_penalty * (2 - t_div / T), so earlier divergence costs more.
+Diverged flights get a finite penalty, the cost's (``cost.paper_penalty`` for the paper form,
+``cost.penalty`` for the tracking form; see :class:`~adaptquad.scenario.Cost`), exactly as in
+``simulate``: J = (terms so far, with every output unsettled) + penalty (2 - t_div / T), so
+earlier divergence costs more.
 """
 
 from __future__ import annotations
@@ -38,8 +40,7 @@ class ScenarioObjective:
         self.early_stop = tun.early_stop if early_stop is None else bool(early_stop)
         # the kernel's lower bound is that of the paper's J: no early stop for the other forms
         self.early_stop = self.early_stop and scenario.cost.form == "paper"
-        # the control period follows the tuning step (ratio 1), as in the step-size study
-        self.ratio = 1
+        self.ratio = tuning_ratio(scenario, self.dt)  # the scenario's control period
         self.n_steps = int(round(scenario.simulation.duration_s / self.dt))
         base = build_params(scenario, dt=self.dt)
         base[K.P_XY_ON] = 0.0  # x, y feed back into nothing and enter no cost term
@@ -66,14 +67,32 @@ class ScenarioObjective:
         self.n_evaluations += P.shape[0]
         from .simulate import Summary
 
-        return Summary(S, self.scenario.simulation.duration_s)
+        return Summary(S)
 
     @np.errstate(all="ignore")
     def __call__(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:
         from .performance import scenario_index
 
         S = self.evaluate(X, pbest)
-        return scenario_index(S.raw, self.scenario, control_period=self.dt * self.ratio)
+        return scenario_index(S.raw, self.scenario,
+                              control_period=self.scenario.simulation.control_period_s)
+
+
+def tuning_ratio(sc: Scenario, dt: float) -> int:
+    """Integration steps of ``dt`` per control period of the scenario: tuning flights keep the
+    scenario's control period (``simulation.control_period_s``), so they are the flights
+    ``simulate`` flies when ``dt`` is ``simulation.dt_s``. ConfigError naming tuning.dt_s
+    unless ``dt`` divides the control period (checked when tuning, so that a scenario with a
+    shorter control period can still be simulated)."""
+    from .errors import ConfigError
+    from .scenario import control_ratio
+
+    tc = sc.simulation.control_period_s
+    ratio = control_ratio(tc, dt)
+    if ratio is None:
+        raise ConfigError("tuning.dt_s", dt, f"must divide simulation.control_period_s = {tc} s "
+                          "into whole steps (tuning flights keep the scenario's control period)")
+    return ratio
 
 
 def tuning_spec(sc: Scenario):
@@ -87,6 +106,11 @@ def tuning_spec(sc: Scenario):
     d = scenario_to_dict(sc)
     d["tuning"] = {k: v for k, v in d["tuning"].items() if k != "chunk_size"}
     digest = hashlib.sha256(to_toml(d).encode()).hexdigest()[:16]
+    meta = {"scenario": sc.name, "scenario_sha256": digest, "dt_s": t.dt_s,
+            "early_stop": t.early_stop}
+    ratio = tuning_ratio(sc, t.dt_s)
+    if ratio != 1:  # older versions flew every tuning flight at ratio 1: not the same spec
+        meta["control_ratio"] = ratio
     return TuningSpec(
         names=list(t.parameters),
         lower=list(t.lower),
@@ -100,8 +124,7 @@ def tuning_spec(sc: Scenario):
         xi2=t.xi2,
         seed=t.seed,
         chunk_size=t.chunk_size,
-        metadata={"scenario": sc.name, "scenario_sha256": digest, "dt_s": t.dt_s,
-                  "early_stop": t.early_stop},
+        metadata=meta,
     )
 
 

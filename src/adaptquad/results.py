@@ -13,7 +13,7 @@ A flight folder holds
 ``trajectory.npz``
     every array of the :class:`~adaptquad.simulate.SimResult` under its attribute name;
 ``*.png``
-    the figures of :func:`adaptquad.plots.standard_figures`, when that module is available;
+    the figures of :func:`adaptquad.plots.standard_figures`;
 ``provenance.json``
     package, Python, NumPy and Numba versions, command line, scenario name, seed, start and end
     time (ISO 8601), host name and CPU.
@@ -26,9 +26,6 @@ run's folder is replaced by a rerun, and nothing else is overwritten.
 
 from __future__ import annotations
 
-import importlib
-import json
-import math
 import os
 import platform
 import socket
@@ -41,10 +38,10 @@ from typing import Any
 import numpy as np
 
 from .errors import ResultExistsError
-from .fileio import write_atomic
+from .fileio import write_atomic, write_json
 
 __all__ = ["RESULT_FILES", "write_flight", "has_results", "check_out_dir", "provenance",
-           "trajectory_columns", "write_json", "write_text", "now_iso"]
+           "trajectory_columns", "write_text", "now_iso"]
 
 RESULT_FILES = ("scenario.toml", "metrics.json", "trajectory.csv", "trajectory.npz",
                 "provenance.json", "result.json")
@@ -87,32 +84,6 @@ def trajectory_columns() -> list[tuple[str, str, int]]:
 def write_text(path: Path, text: str) -> None:
     """Write text atomically."""
     write_atomic(Path(path), lambda fh: fh.write(text))
-
-
-def _json_safe(obj: Any) -> Any:
-    """Non-finite floats as the strings 'inf', '-inf', 'nan' (JSON has none); arrays as lists."""
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        x = float(obj)
-        if math.isfinite(x):
-            return x
-        return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
-    return obj
-
-
-def write_json(path: Path, obj: Any) -> None:
-    """Write JSON atomically (non-finite floats as strings, see :func:`_json_safe`)."""
-    text = json.dumps(_json_safe(obj), indent=2, allow_nan=False) + "\n"
-    write_text(path, text)
 
 
 def now_iso() -> str:
@@ -163,13 +134,10 @@ def provenance(*, command: Sequence[str] | str | None = None, scenario: str | No
                seed: int | None = None, started: str | None = None,
                finished: str | None = None) -> dict:
     """Versions, command line, scenario, seed, times and machine of a run."""
+    import numba
+
     from . import __version__
 
-    try:
-        import numba
-        numba_version = numba.__version__
-    except ImportError:  # pragma: no cover - numba is a dependency
-        numba_version = None
     if command is None:
         command = sys.argv
     if not isinstance(command, str):
@@ -179,7 +147,7 @@ def provenance(*, command: Sequence[str] | str | None = None, scenario: str | No
         "version": __version__,
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "numba": numba_version,
+        "numba": numba.__version__,
         "command": command,
         "scenario": scenario,
         "seed": seed,
@@ -228,10 +196,8 @@ def _write_figures(result, out_dir: Path) -> tuple[list[str], str | None]:
 
 
 def _write_figures_quiet(result, out_dir: Path) -> tuple[list[str], str | None]:
-    try:
-        make = importlib.import_module(f"{__package__}.plots").standard_figures
-    except (ImportError, AttributeError):
-        return [], "adaptquad.plots.standard_figures is not available: figures skipped"
+    from .plots import standard_figures as make
+
     # Figures are a view of the result, not the result: values matplotlib cannot draw (a
     # diverged flight's 1e300) skip the figure with a warning instead of failing the folder.
     try:

@@ -100,17 +100,14 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_WA:K.P_WA + 4] = cost.a
     P[K.P_WB:K.P_WB + 4] = cost.b
     P[K.P_WC:K.P_WC + 4] = cost.c
-    qd0 = sc.reference.evaluate([0.0])[0]
-    x0 = sc.initial.state()
-    e0 = x0[2:6] - qd0
-    P[K.P_SETTLE_TOL:K.P_SETTLE_TOL + 4] = cost.tolerances(e0)
+    P[K.P_SETTLE_TOL:K.P_SETTLE_TOL + 4] = sc.settling_tolerances()
     P[K.P_NORM:K.P_NORM + 3] = cost.norms()
     lim = sc.limits
     P[K.P_MAX_ANGLE] = math.radians(lim.max_angle_deg)
     P[K.P_MAX_SPEED] = lim.max_speed_m_s
     P[K.P_MAX_RATE] = lim.max_rate_rad_s
     P[K.P_STOP_AT] = np.inf
-    P[K.P_PENALTY] = sc.tuning.divergence_penalty
+    P[K.P_PENALTY] = sc.cost.paper_penalty
     P[K.P_XY_ON] = 1.0
     # the true plant's rotor constants: the vehicle's, unless an uncertainty draw replaces them
     P[K.P_B_PLANT], P[K.P_D_PLANT], P[K.P_JR_PLANT] = v.b, v.d, v.Jr
@@ -216,7 +213,6 @@ class Summary:
     """Per-flight scalar results of a batch (arrays over flights), from the kernel's online sums."""
 
     raw: np.ndarray  # (n, N_S)
-    duration_s: float
 
     def __len__(self) -> int:
         return self.raw.shape[0]
@@ -241,9 +237,6 @@ class Summary:
     def cost(self) -> np.ndarray:
         """J of eq. 31 (with the divergence penalty where a flight diverged)."""
         return self.raw[:, K.S_J]
-
-    def column(self, offset: int, width: int = 1) -> np.ndarray:
-        return self.raw[:, offset:offset + width] if width > 1 else self.raw[:, offset]
 
 
 @dataclass
@@ -399,7 +392,7 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
         controller_states=y[:, K.N_Y_COMMON:].copy(),
         **ctrl.results(y, r, P),
         saturated=r[:, K.R_SAT] > 0.5,
-        summary=Summary(S, sim.duration_s),
+        summary=Summary(S),
         control_period_s=sim.control_period_s,
     )
 
@@ -416,7 +409,7 @@ def simulate_batch(P: np.ndarray, sc: Scenario, dt: float | None = None,
     ratio = int(round(tc / dt))
     n_steps = int(round(sim.duration_s / dt))
     S, _ = _run(P, dt, ratio, n_steps, 0, 1, kind_of(sc))
-    return Summary(S, sim.duration_s)
+    return Summary(S)
 
 
 __all__ = ["simulate", "simulate_batch", "build_params", "set_gains", "SimResult", "Summary",
