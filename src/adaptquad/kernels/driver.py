@@ -14,7 +14,10 @@ four RK4 stages, each the derivative of the plant, the controller's states and t
 then the controller's post-step (projection), the exosystem's exact step and the divergence check.
 Every per-step computation is a loop over the W lanes that calls a part's ``inline="always"``
 function of one lane; with compile-time row offsets and one base pointer LLVM vectorises the lane
-loops. libm sin / cos do not vectorise: they run in separate lane loops (``_trig_lanes``).
+loops. libm sin / cos do not vectorise: they run in separate lane loops (``_trig_lanes``). A lane
+loop marked ``# @specialise: flag, ...`` is written once; the generator compiles one copy per
+value of its flags (constants there, so the branches they select fold away before LLVM
+vectorises) behind a dispatcher of the same name.
 
 Strict IEEE arithmetic (no fastmath): with fastmath, LLVM's FMA contraction depends on where code
 is inlined, and the same flight differed in its last bits between a process that compiled the
@@ -88,13 +91,6 @@ def _ctrl_lane(B, ln, t, tc, dense):
 
 
 @njit(**_INL)
-def _after_step_lane(B, ln, dense):
-    C.after_step(B, ln)
-    disturbance.advance(B, ln, dense)
-    index.status(B, ln, C.status(B, ln), N_Y)
-
-
-@njit(**_INL)
 def _reset(B, ln):
     """Initial state of every part (also the reset of a finished lane)."""
     plant.reset(B, ln)
@@ -129,18 +125,21 @@ def _trig_lanes(B, ts, do_xy, do_ref):
             reference.trig(B, ln, ts)
 
 
+# @specialise: dense, m1_used
 @njit(**_JIT)
 def _deriv_lanes(B, dense, m1_used):
     for ln in range(W):
         _deriv_lane(B, ln, dense, m1_used)
 
 
+# @specialise: dense
 @njit(**_JIT)
 def _ctrl_lanes(B, t, tc, dense):
     for ln in range(W):
         _ctrl_lane(B, ln, t, tc, dense)
 
 
+# @specialise: dense
 @njit(**_JIT)
 def _prepare_lanes(B, t, dense):
     for ln in range(W):
@@ -171,6 +170,7 @@ def _stage_lanes(B, h, first):
                 put(B, YT + i, ln, get(B, Y + i, ln) + h * kk)
 
 
+# @specialise: dense
 @njit(**_JIT)
 def _combine_lanes(B, h6, dense):
     """y = y + h6 (k1 + 2 k2 + 2 k3 + k4), the parts' post-step, yt = y."""
@@ -178,7 +178,11 @@ def _combine_lanes(B, h6, dense):
         for ln in range(W):
             put(B, Y + i, ln, get(B, Y + i, ln) + h6 * (get(B, ACC + i, ln) + get(B, DY + i, ln)))
     for ln in range(W):
-        _after_step_lane(B, ln, dense)
+        C.after_step(B, ln)
+    for ln in range(W):
+        disturbance.advance(B, ln, dense)
+    for ln in range(W):
+        index.status(B, ln, C.status(B, ln), N_Y)
     for i in range(N_Y):
         for ln in range(W):
             put(B, YT + i, ln, get(B, Y + i, ln))

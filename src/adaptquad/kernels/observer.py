@@ -113,15 +113,23 @@ def deriv(B, ln, est, dense, m1_used):
         e_ia1 = 1.0 / ah1
         e_ia2 = 1.0 / ah2
         e_ia3 = 1.0 / ah3
-    am1 = ah1 if m1 else (get(B, _AT + 1, ln) if m2 else par(B, P_NOMINAL + 1, ln))
-    am2 = ah2 if m1 else (get(B, _AT + 2, ln) if m2 else par(B, P_NOMINAL + 2, ln))
-    am3 = ah3 if m1 else (get(B, _AT + 3, ln) if m2 else par(B, P_NOMINAL + 3, ln))
-    iam0 = e_ia0 if m1 else (get(B, _IAT, ln) if m2 else par(B, P_NOMINAL_INV, ln))
-    iam1 = e_ia1 if m1 else (get(B, _IAT + 1, ln) if m2 else par(B, P_NOMINAL_INV + 1, ln))
-    iam2 = e_ia2 if m1 else (get(B, _IAT + 2, ln) if m2 else par(B, P_NOMINAL_INV + 2, ln))
-    iam3 = e_ia3 if m1 else (get(B, _IAT + 3, ln) if m2 else par(B, P_NOMINAL_INV + 3, ln))
-    # the observer's model: the plant's own Jr only when "true"
-    jro_m = get(B, _JRO, ln) if m2 else get(B, _JRON, ln)
+    # every candidate loaded first: selects between values, not conditional loads (those keep
+    # LLVM from vectorising the lane loop)
+    at1, at2, at3 = get(B, _AT + 1, ln), get(B, _AT + 2, ln), get(B, _AT + 3, ln)
+    n1, n2, n3 = par(B, P_NOMINAL + 1, ln), par(B, P_NOMINAL + 2, ln), par(B, P_NOMINAL + 3, ln)
+    iat0, iat1 = get(B, _IAT, ln), get(B, _IAT + 1, ln)
+    iat2, iat3 = get(B, _IAT + 2, ln), get(B, _IAT + 3, ln)
+    in0, in1 = par(B, P_NOMINAL_INV, ln), par(B, P_NOMINAL_INV + 1, ln)
+    in2, in3 = par(B, P_NOMINAL_INV + 2, ln), par(B, P_NOMINAL_INV + 3, ln)
+    jro, jron = get(B, _JRO, ln), get(B, _JRON, ln)
+    am1 = ah1 if m1 else (at1 if m2 else n1)
+    am2 = ah2 if m1 else (at2 if m2 else n2)
+    am3 = ah3 if m1 else (at3 if m2 else n3)
+    iam0 = e_ia0 if m1 else (iat0 if m2 else in0)
+    iam1 = e_ia1 if m1 else (iat1 if m2 else in1)
+    iam2 = e_ia2 if m1 else (iat2 if m2 else in2)
+    iam3 = e_ia3 if m1 else (iat3 if m2 else in3)
+    jro_m = jro if m2 else jron  # the observer's model: the plant's own Jr only when "true"
     vz = get(B, YT + 8, ln)
     p = get(B, YT + 9, ln)
     q = get(B, YT + 10, ln)
@@ -209,7 +217,9 @@ def estimate(B, ln, dense):
 
 @njit(**_INL)
 def _gamma_ch(B, ln, i, est_i, g1, g2):
-    return est_i if g1 else (get(B, _AT + i, ln) if g2 else par(B, P_NOMINAL + i, ln))
+    at = get(B, _AT + i, ln)  # both loaded: a select, not a conditional load
+    nom = par(B, P_NOMINAL + i, ln)
+    return est_i if g1 else (at if g2 else nom)
 
 
 @njit(**_INL)
