@@ -258,9 +258,10 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Tuning | None,
         sections.append(_normalised_section(scn, resnd, mn, _landmarks(scn, None)))
         sections.append(_robustness_section(out, figdir, ROBUST_SAMPLES))
         bar.step("robustness")
-        sections.append(_tuning_section(out, figdir, budget))
+        text, tuned = _tuning_section(out, figdir, budget)
+        sections.append(text)
         bar.step("tuning beyond the paper")
-        sections.append(_controllers_section(out, figdir, budget))
+        sections.append(_controllers_section(out, figdir, budget, tuned))
         bar.step("controllers")
         plots.save_figure(plots.plot_tracking(r3p), figdir / "sim3_paper_gains_outputs.png")
         plots.save_figure(plots.plot_rotors(r3p), figdir / "sim3_paper_gains_rotors.png")
@@ -333,7 +334,7 @@ def _robustness_section(out: Path, figdir: Path, n: int) -> str:
 TUNING_METHODS = ("cmaes", "de", "spso", "random", "paper-pso")
 
 
-def _tuning_section(out: Path, figdir: Path, budget: Tuning) -> str:
+def _tuning_section(out: Path, figdir: Path, budget: Tuning) -> tuple[str, dict]:
     """Robust tuning on sim3-uncertain: every method at the same flight budget, validated on
     the same held-out samples, against the paper's row-1 gains."""
     from .robust import describe, tune_robust
@@ -389,7 +390,7 @@ def _tuning_section(out: Path, figdir: Path, budget: Tuning) -> str:
               "disturbance amplitude ask for more upward acceleration than the rotors can give "
               "at 279 rad/s, and z cannot stay within 1 cm (docs/tuning.md).", "",
               "![history](figures/tuning_history.png)"]
-    return "\n".join(lines)
+    return "\n".join(lines), {m: r for m, r, _ in rows}
 
 
 # the controllers compared on sims 1-3 (label, overrides); the baselines fly their documented
@@ -423,12 +424,14 @@ def baseline_tuning_scenario(base, kind: str):
     scale = ["linear" if "." in n and n.split(".")[0] == "rotors" else "log" for n in names]
     return base.replace(**{"controller.kind": kind, "observer.compensate": False,
                            "tuning.parameters": names, "tuning.scale": scale,
-                           "tuning.lower": lo, "tuning.upper": hi})
+                           "tuning.lower": lo, "tuning.upper": hi,
+                           "tuning.subregions": 1})  # (the paper PSO's split; unused here)
 
 
-def _controllers_tuned(out: Path, budget: Tuning) -> list[str]:
+def _controllers_tuned(out: Path, budget: Tuning, tuned: dict) -> list[str]:
     """Each controller tuned on sim3-uncertain with the same method, budget and samples as the
-    adaptive one of the tuning section, validated on the same held-out samples."""
+    adaptive one of the tuning section (whose run ``tuned[method]`` is reused), validated on
+    the same held-out samples."""
     from .robust import describe, tune_robust
 
     base = with_budget(_load("sim3-uncertain"), budget, ROBUST_FIELDS)
@@ -444,8 +447,11 @@ def _controllers_tuned(out: Path, budget: Tuning) -> list[str]:
              "| --- | --- | --- | --- | --- | --- |"]
     scores = {}
     for kind in ("adaptive", "pid", "lqr", "smc"):
-        sc = base if kind == "adaptive" else baseline_tuning_scenario(base, kind)
-        r = tune_robust(sc, out / "controllers" / "tuned" / kind)
+        if kind == "adaptive" and t.method in tuned:
+            r = tuned[t.method]
+        else:
+            sc = base if kind == "adaptive" else baseline_tuning_scenario(base, kind)
+            r = tune_robust(sc, out / "controllers" / "tuned" / kind)
         ch = r["validation"]["chosen"]
         scores[kind] = ch["mean"]
         lines.append(f"| {kind} | {_fmt(ch['mean'])} | {_fmt(ch['cvar95'])} | "
@@ -459,7 +465,7 @@ def _controllers_tuned(out: Path, budget: Tuning) -> list[str]:
     return lines
 
 
-def _controllers_section(out: Path, figdir: Path, budget: Tuning) -> str:
+def _controllers_section(out: Path, figdir: Path, budget: Tuning, tuned: dict) -> str:
     """Sims 1-3 flown with every controller on the same plant, limits and index: a table of
     settling times, RMS errors, SIVCL, LRC and J, and one figure of the outputs per sim."""
     from . import plots
@@ -503,7 +509,7 @@ def _controllers_section(out: Path, figdir: Path, budget: Tuning) -> str:
         "scores lower than the adaptive controller, the adaptive controller loses on that "
         "scenario's index with these gains; the figures `figures/controllers_sim1.png` ... "
         "overlay the outputs."]
-    lines += _controllers_tuned(out, budget)
+    lines += _controllers_tuned(out, budget, tuned)
     return "\n".join(lines)
 
 

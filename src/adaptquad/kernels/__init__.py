@@ -43,6 +43,11 @@ _PARTS = ("__init__", "layout", "plant", "reference", "disturbance", "observer",
 _MARK = "import adaptquad.kernels.controllers.adaptive as C  # @controller"
 _KEEP = 8  # generated drivers kept per controller (older ones are removed)
 _loaded: dict[str, types.ModuleType] = {}
+# the sources as this process loaded them (hashed now, not when a driver is first asked for: a
+# file edited or upgraded later must not key a driver compiled from the modules in memory)
+_PART_HASH = hashlib.sha256(b"".join((_HERE / f"{n}.py").read_bytes() for n in _PARTS))
+_TEMPLATE = (_HERE / "driver.py").read_text(encoding="utf-8")
+_CTRL_HASH: dict[str, bytes] = {}
 
 
 def cache_dir() -> Path:
@@ -67,14 +72,14 @@ def cache_dir() -> Path:
 def _source(kind: str) -> tuple[str, str]:
     """(module name, source) of the driver of controller ``kind``."""
     ctrl = controllers.module(kind)
-    h = hashlib.sha256()
-    for name in _PARTS:
-        h.update((_HERE / f"{name}.py").read_bytes())
-    h.update(Path(ctrl.__file__).read_bytes())
+    if ctrl.__name__ not in _CTRL_HASH:  # first use in this process, just after its import
+        _CTRL_HASH[ctrl.__name__] = Path(ctrl.__file__).read_bytes()
+    h = _PART_HASH.copy()
+    h.update(_CTRL_HASH[ctrl.__name__])
     h.update(ctrl.__name__.encode())
     h.update(repr(layout.fingerprint(ctrl.LAYOUT)).encode())  # the offsets compiled in
     digest = h.hexdigest()[:16]
-    template = (_HERE / "driver.py").read_text(encoding="utf-8")
+    template = _TEMPLATE
     if _MARK not in template:
         raise RuntimeError("driver.py lost its controller import mark")
     text = _specialise(template.replace(_MARK, f"import {ctrl.__name__} as C"))

@@ -110,17 +110,25 @@ def _pair(B, ln, i):
 
 
 @njit(**_INL)
+def _advance_pair(B, ln, i, on):
+    """Block path: pair (i, i + 1) depends on itself only, so it is written at once."""
+    c0, c1 = _pair(B, ln, i)
+    put(B, _CHI + i, ln, c0 if on else get(B, _CHI + i, ln))
+    put(B, _CHI + i + 1, ln, c1 if on else get(B, _CHI + i + 1, ln))
+
+
+@njit(**_INL)
 def advance(B, ln, dense):
     """chi(t + dt) = expm(A dt) chi(t) (eq. 43, exact), when the disturbance is on."""
     on = par(B, P_DIST_ON, ln) != 0.0
-    if dense:
-        c0, c1, c2, c3 = _row(B, ln, 0), _row(B, ln, 1), _row(B, ln, 2), _row(B, ln, 3)
-        c4, c5, c6, c7 = _row(B, ln, 4), _row(B, ln, 5), _row(B, ln, 6), _row(B, ln, 7)
-    else:
-        c0, c1 = _pair(B, ln, 0)
-        c2, c3 = _pair(B, ln, 2)
-        c4, c5 = _pair(B, ln, 4)
-        c6, c7 = _pair(B, ln, 6)
+    if not dense:
+        _advance_pair(B, ln, 0, on)
+        _advance_pair(B, ln, 2, on)
+        _advance_pair(B, ln, 4, on)
+        _advance_pair(B, ln, 6, on)
+        return
+    c0, c1, c2, c3 = _row(B, ln, 0), _row(B, ln, 1), _row(B, ln, 2), _row(B, ln, 3)
+    c4, c5, c6, c7 = _row(B, ln, 4), _row(B, ln, 5), _row(B, ln, 6), _row(B, ln, 7)
     put(B, _CHI, ln, c0 if on else get(B, _CHI, ln))
     put(B, _CHI + 1, ln, c1 if on else get(B, _CHI + 1, ln))
     put(B, _CHI + 2, ln, c2 if on else get(B, _CHI + 2, ln))

@@ -204,7 +204,9 @@ def fingerprint(ctrl: ControllerLayout) -> tuple:
 # ------------------------------------------------------------------------------------------------
 # The only row arithmetic: a value of lane ``ln`` in row ``row`` of a block buffer
 # ------------------------------------------------------------------------------------------------
-_INL = {"cache": True, "fastmath": False, "error_model": "numpy", "inline": "always"}
+# the accessors are left to LLVM's inliner (they are one load or store): inlining them at
+# numba's IR level, at thousands of call sites, doubled the compile time
+_INL = {"cache": True, "fastmath": False, "error_model": "numpy"}
 
 
 @numba.njit(**_INL)
