@@ -52,7 +52,9 @@ TOY = '''
 """A toy controller: PD on the nominal model, written outside the package."""
 from numba import njit
 
-from adaptquad.kernels.layout import ST_OK, Y, controller_layout, get, par
+from adaptquad.kernels.controllers.defaults import (  # noqa: F401  (no states of its own)
+    after_sample, after_step, deriv, estimate, init, record, reset, status)
+from adaptquad.kernels.layout import Y, controller_layout, get, par
 from adaptquad.kernels.plant import P_G, P_NOMINAL
 
 NAME = "toy"
@@ -80,53 +82,12 @@ def command(B, ln, qd, qd1, qd2):
             par(B, P_NOMINAL + 3, ln) * _a(B, ln, 3, qd, qd1, qd2))
 
 
-@njit(**_INL)
-def after_sample(B, ln, sat):
-    pass
-
-
-@njit(**_INL)
-def deriv(B, ln, qd, qd1, qd2):
-    pass
-
-
-@njit(**_INL)
-def after_step(B, ln):
-    pass
-
-
-@njit(**_INL)
-def status(B, ln):
-    return ST_OK
-
-
-@njit(**_INL)
-def estimate(B, ln, base):
-    return (par(B, P_NOMINAL, ln), par(B, P_NOMINAL + 1, ln), par(B, P_NOMINAL + 2, ln),
-            par(B, P_NOMINAL + 3, ln))
-
-
-@njit(**_INL)
-def reset(B, ln):
-    pass
-
-
-@njit(**_INL)
-def init(B, ln):
-    pass
-
-
-@njit(**_INL)
-def record(B, ln, row):
-    pass
-
-
 def fill(P, sc):
     P[..., PAR.slice("kp")] = 4.0
     P[..., PAR.slice("kd")] = 4.0
 
 
-def results(y, r):
+def results(y, r, p):
     return {}
 '''
 

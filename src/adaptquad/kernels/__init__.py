@@ -39,7 +39,7 @@ layout.seal()
 
 _HERE = Path(__file__).resolve().parent
 _PARTS = ("__init__", "layout", "plant", "reference", "disturbance", "observer", "index",
-          "driver")
+          "driver", "controllers/defaults")
 _MARK = "import adaptquad.kernels.controllers.adaptive as C  # @controller"
 _KEEP = 8  # generated drivers kept per controller (older ones are removed)
 _loaded: dict[str, types.ModuleType] = {}

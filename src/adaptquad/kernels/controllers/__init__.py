@@ -24,6 +24,7 @@ of one lane ``ln`` of a block buffer ``B`` (``inline="always"``; read and write 
 ``record(B, ln, row)``
     its record columns.
 
+(:mod:`.defaults` has the do-nothing versions for a controller without states of its own)
 and, for Python: ``NAME``, ``LAYOUT`` (and ``N_P``, ``N_Y``, ``N_S``, ``N_R``, ``N_ROWS`` from
 it), ``GAINS`` (tunable gain name -> first of its four parameter columns), ``fill(P, sc)``
 (its parameter columns from a scenario), ``results(y, r)`` (its named record arrays) and,

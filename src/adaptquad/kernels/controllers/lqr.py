@@ -15,8 +15,19 @@ import numpy as np
 from numba import njit
 
 from ...design import lqr_gain
-from ..layout import ST_OK, Y, controller_layout, get, par
-from ..plant import P_G, P_NOMINAL, nominal
+from ..layout import Y, controller_layout, get, par
+from ..plant import P_G, P_NOMINAL
+from .defaults import (  # noqa: F401  (no states: the default hooks)
+    after_sample,
+    after_step,
+    deriv,
+    estimate,
+    init,
+    record,
+    reset,
+    status,
+)
+from .defaults import results as _results
 
 NAME = "lqr"
 LAYOUT = controller_layout(
@@ -63,44 +74,12 @@ def command(B, ln, qd, qd1, qd2):
             a[3] * qd2[3] - _row(B, ln, 3, e0, e1, e2, e3, d0, d1, d2, d3))
 
 
-@njit(**_INL)
-def after_sample(B, ln, sat):
-    pass
 
 
-@njit(**_INL)
-def deriv(B, ln, qd, qd1, qd2):
-    pass
 
 
-@njit(**_INL)
-def after_step(B, ln):
-    pass
 
 
-@njit(**_INL)
-def status(B, ln):
-    return ST_OK
-
-
-@njit(**_INL)
-def estimate(B, ln, base):
-    return nominal(B, ln)
-
-
-@njit(**_INL)
-def reset(B, ln):
-    pass
-
-
-@njit(**_INL)
-def init(B, ln):
-    pass
-
-
-@njit(**_INL)
-def record(B, ln, row):
-    pass
 
 
 # ------------------------------------------------------------------------------------------------
@@ -127,7 +106,4 @@ def fill(P, sc) -> None:
 
 
 def results(y, r, p) -> dict:
-    n = len(y)
-    return {"estimates": np.tile(p[P_NOMINAL:P_NOMINAL + 4], (n, 1)),
-            "dhat_bias": np.zeros((n, 4)), "s": np.full((n, 4), np.nan),
-            "lyapunov": np.full(n, np.nan)}
+    return _results(y, r, p)

@@ -16,11 +16,12 @@ and the nominal inversion of eq. 6 (a_n the nominal model, Jr Omega_r measured):
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
-from ..layout import DY, ST_OK, YT, Y, controller_layout, get, par, put
-from ..plant import P_LIMITS_ON, P_NOMINAL, invert_nominal, nominal
+from ..layout import DY, YT, Y, controller_layout, get, par, put
+from ..plant import P_LIMITS_ON, invert_nominal
+from .defaults import after_step, estimate, status  # noqa: F401
+from .defaults import results as _results
 
 NAME = "pid"
 LAYOUT = controller_layout(
@@ -108,19 +109,7 @@ def deriv(B, ln, qd, qd1, qd2):
         put(B, DY + Y_FILT + i, ln, (e - get(B, YT + Y_FILT + i, ln)) / tau)
 
 
-@njit(**_INL)
-def after_step(B, ln):
-    pass
 
-
-@njit(**_INL)
-def status(B, ln):
-    return ST_OK
-
-
-@njit(**_INL)
-def estimate(B, ln, base):
-    return nominal(B, ln)
 
 
 @njit(**_INL)
@@ -154,9 +143,5 @@ def fill(P, sc) -> None:
 
 
 def results(y, r, p) -> dict:
-    n = len(y)
-    return {"estimates": np.tile(p[P_NOMINAL:P_NOMINAL + 4], (n, 1)),
-            "dhat_bias": np.zeros((n, 4)), "s": np.full((n, 4), np.nan),
-            "lyapunov": np.full(n, np.nan),
-            "controller_record": {"integral": y[:, ST.slice("integral")].copy(),
-                                  "rate_error": r[:, REC.slice("eps")].copy()}}
+    return _results(y, r, p, integral=y[:, ST.slice("integral")].copy(),
+                    rate_error=r[:, REC.slice("eps")].copy())

@@ -10,11 +10,12 @@ sigma_dot = -k sigma - eta sign(sigma) outside the layer: it reaches |sigma| = p
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
-from ..layout import ST_OK, Y, controller_layout, get, par, put
-from ..plant import P_NOMINAL, invert_nominal, nominal
+from ..layout import Y, controller_layout, get, par, put
+from ..plant import invert_nominal
+from .defaults import after_sample, after_step, deriv, estimate, reset, status  # noqa: F401
+from .defaults import results as _results
 
 NAME = "smc"
 LAYOUT = controller_layout(
@@ -56,34 +57,10 @@ def command(B, ln, qd, qd1, qd2):
                           _alpha(B, ln, 2, qd, qd1, qd2), _alpha(B, ln, 3, qd, qd1, qd2))
 
 
-@njit(**_INL)
-def after_sample(B, ln, sat):
-    pass
 
 
-@njit(**_INL)
-def deriv(B, ln, qd, qd1, qd2):
-    pass
 
 
-@njit(**_INL)
-def after_step(B, ln):
-    pass
-
-
-@njit(**_INL)
-def status(B, ln):
-    return ST_OK
-
-
-@njit(**_INL)
-def estimate(B, ln, base):
-    return nominal(B, ln)
-
-
-@njit(**_INL)
-def reset(B, ln):
-    pass
 
 
 @njit(**_INL)
@@ -107,7 +84,4 @@ def fill(P, sc) -> None:
 
 
 def results(y, r, p) -> dict:
-    n = len(y)
-    return {"estimates": np.tile(p[P_NOMINAL:P_NOMINAL + 4], (n, 1)),
-            "dhat_bias": np.zeros((n, 4)), "s": r[:, REC.slice("sigma")].copy(),
-            "lyapunov": np.full(n, np.nan)}
+    return _results(y, r, p, s=r[:, REC.slice("sigma")].copy())
