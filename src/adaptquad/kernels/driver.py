@@ -68,29 +68,6 @@ _INL = {**_JIT, "inline": "always"}
 # One lane: the parts in order
 # ------------------------------------------------------------------------------------------------
 @njit(**_INL)
-def _deriv_lane(B, ln, dense, m1_used):
-    """One RK4 stage's derivative of lane ln: plant, controller states, observer."""
-    d0, d1, d2, d3 = disturbance.current(B, ln)
-    plant.deriv(B, ln, d0, d1, d2, d3)
-    qd, qd1, qd2 = reference.desired(B, ln)
-    C.deriv(B, ln, qd, qd1, qd2)
-    observer.deriv(B, ln, C.estimate(B, ln, YT), dense, m1_used)
-
-
-@njit(**_INL)
-def _ctrl_lane(B, ln, t, tc, dense):
-    """A control sample of lane ln: command, composite control, rotors, index terms."""
-    qd, qd1, qd2 = reference.desired(B, ln)
-    v = C.command(B, ln, qd, qd1, qd2)
-    dh = observer.estimate(B, ln, dense)
-    v0, v1, v2, v3 = observer.composite(B, ln, v, dh, C.estimate(B, ln, Y))
-    w2, wc, sat = plant.actuate(B, ln, v0, v1, v2, v3)
-    C.after_sample(B, ln, sat)
-    index.sample(B, ln, t, tc, w2, wc, sat, qd)
-    reference.hold(B, ln, qd, qd1)
-
-
-@njit(**_INL)
 def _reset(B, ln):
     """Initial state of every part (also the reset of a finished lane)."""
     plant.reset(B, ln)
@@ -128,15 +105,28 @@ def _trig_lanes(B, ts, do_xy, do_ref):
 # @specialise: dense, m1_used
 @njit(**_JIT)
 def _deriv_lanes(B, dense, m1_used):
+    """One RK4 stage's derivative of every lane: plant, controller states, observer."""
     for ln in range(W):
-        _deriv_lane(B, ln, dense, m1_used)
+        d0, d1, d2, d3 = disturbance.current(B, ln)
+        plant.deriv(B, ln, d0, d1, d2, d3)
+        qd, qd1, qd2 = reference.desired(B, ln)
+        C.deriv(B, ln, qd, qd1, qd2)
+        observer.deriv(B, ln, C.estimate(B, ln, YT), dense, m1_used)
 
 
 # @specialise: dense
 @njit(**_JIT)
 def _ctrl_lanes(B, t, tc, dense):
+    """A control sample of every lane: command, composite control, rotors, index terms."""
     for ln in range(W):
-        _ctrl_lane(B, ln, t, tc, dense)
+        qd, qd1, qd2 = reference.desired(B, ln)
+        v = C.command(B, ln, qd, qd1, qd2)
+        dh = observer.estimate(B, ln, dense)
+        v0, v1, v2, v3 = observer.composite(B, ln, v, dh, C.estimate(B, ln, Y))
+        w2, wc, sat = plant.actuate(B, ln, v0, v1, v2, v3)
+        C.after_sample(B, ln, sat)
+        index.sample(B, ln, t, tc, w2, wc, sat, qd)
+        reference.hold(B, ln, qd, qd1)
 
 
 # @specialise: dense
@@ -346,15 +336,15 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist):
     parameters, applied inputs, Jr Omega_r and disturbance given (the stage derivative the
     kernel integrates; for tests of the model)."""
     B = np.zeros(N_ROWS * W)
-    load_params(B, 0, P, N_P)
-    C.init(B, 0)
-    for i in range(N_Y):
-        put(B, YT + i, 0, y[i])
-    plant.hold(B, 0, a_true, u_app, jr_omega)
-    disturbance.hold(B, 0, dist)
-    plant.trig(B, 0, par(B, plant.P_XY_ON, 0) != 0.0)
-    reference.trig(B, 0, t)
-    _deriv_lane(B, 0, par(B, disturbance.P_OBS_BLOCK, 0) == 0.0, True)
+    for ln in range(W):  # every lane the same flight
+        load_params(B, ln, P, N_P)
+        C.init(B, ln)
+        for i in range(N_Y):
+            put(B, YT + i, ln, y[i])
+        plant.hold(B, ln, a_true, u_app, jr_omega)
+        disturbance.hold(B, ln, dist)
+    _trig_lanes(B, t, par(B, plant.P_XY_ON, 0) != 0.0, True)
+    _deriv_lanes(B, par(B, disturbance.P_OBS_BLOCK, 0) == 0.0, True)
     for i in range(N_Y):
         dy[i] = get(B, DY + i, 0)
 
