@@ -48,6 +48,15 @@ def test_driver_is_generated_per_controller_and_keyed_by_sources(tmp_path, monke
         kernels._source("nope")
 
 
+def test_drivers_compile_side_by_side():
+    """compile_drivers: each driver ready (compiled in a worker or loaded); unknown kinds fail."""
+    took = kernels.compile_drivers(["adaptive", "pid"], workers=2)
+    assert sorted(took) == ["adaptive", "pid"] and all(t >= 0.0 for t in took.values())
+    assert kernels._loaded["pid"] is kernels.kernel("pid")
+    with pytest.raises(ValueError, match="unknown controller kind 'nope'"):
+        kernels.compile_drivers(["nope"])
+
+
 TOY = '''
 """A toy controller: PD on the nominal model, written outside the package."""
 from numba import njit

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .fileio import write_atomic
+from .kernels import compile_drivers
 from .scenario import OUTPUTS, Tuning, load_scenario
 
 # Table 2 of the paper, as printed (the 4th line of row 1 is missing in the paper; row 2's
@@ -122,6 +123,10 @@ class _Progress:
 
         return update
 
+    def note(self, msg: str) -> None:
+        if self.bar is not None:
+            self.bar.write(msg)
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
@@ -173,10 +178,13 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Tuning | None,
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)
     budget = budget or (QUICK_BUDGET if quick else PAPER_BUDGET)
-    bar = _Progress(total=10 + 2 * len(settings), enabled=progress)
+    bar = _Progress(total=11 + 2 * len(settings), enabled=progress)
     started = time.time()
     sections: list[str] = []
     try:
+        # every controller's driver, compiled side by side (with an empty cache: once, ~2 min)
+        compile_drivers(REPORT_CONTROLLERS, workers=workers, log=bar.note)
+        bar.step("kernels")
         # ---------------- Sim 1 ----------------
         sc1 = _load("sim1")
         r1 = simulate(sc1)
@@ -406,6 +414,7 @@ CONTROLLERS = (
 
 # each baseline's robust-tuning space on sim3-uncertain (log scale): its gains, and the rotor
 # desaturation choice the adaptive controller's space also has
+REPORT_CONTROLLERS = ("adaptive", "pid", "lqr", "smc")  # the comparison's rows, in order
 BASELINE_SPACES = {
     "pid": (["ko", "kp", "ki", "kd", "rotors.priority"],
             [0.1, 0.1, 0.01, 0.001, 0.0], [50.0, 200.0, 100.0, 10.0, 1.0]),
@@ -446,7 +455,7 @@ def _controllers_tuned(out: Path, budget: Tuning, tuned: dict) -> list[str]:
              "| controller | validated mean J | CVaR95 | success | diverged | tuned |",
              "| --- | --- | --- | --- | --- | --- |"]
     scores = {}
-    for kind in ("adaptive", "pid", "lqr", "smc"):
+    for kind in REPORT_CONTROLLERS:
         if kind == "adaptive" and t.method in tuned:
             r = tuned[t.method]
         else:

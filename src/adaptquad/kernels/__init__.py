@@ -19,6 +19,7 @@ import os
 import re
 import sys
 import tempfile
+import time
 import types
 from pathlib import Path
 
@@ -36,6 +37,7 @@ from . import index  # isort: split
 from . import controllers
 
 layout.seal()
+_BUILTIN = tuple(controllers.names())  # registered on import (so in every worker process too)
 
 _HERE = Path(__file__).resolve().parent
 _PARTS = ("__init__", "layout", "plant", "reference", "disturbance", "observer", "index",
@@ -148,6 +150,43 @@ def kernel(kind: str = "adaptive") -> types.ModuleType:
     return mod
 
 
+def warm(kind: str = "adaptive") -> float:
+    """Compile controller ``kind``'s driver (or load it from the cache): one flight of no steps
+    with the argument types every caller passes. Returns the seconds it took."""
+    import numpy as np
+
+    t0 = time.perf_counter()
+    mod = kernel(kind)
+    S, R = mod.empty_outputs(1, 0)
+    mod.fly_batch(np.zeros((1, mod.N_P)), 1e-3, 1, 0, 1, S, R)
+    return time.perf_counter() - t0
+
+
+def compile_drivers(kinds=None, workers: int | None = None, log=None) -> dict[str, float]:
+    """Compile the drivers of controllers ``kinds`` (default: all registered) side by side in
+    ``workers`` processes (default: one per core, at most one per driver), so that a first run
+    with an empty cache waits for the slowest compilation rather than their sum. Each process
+    leaves its driver in the on-disk cache; this process then loads them (:func:`warm`).
+    Returns the seconds each took. ``log(message)`` reports each driver as it is ready. A
+    controller registered at run time (not on import of adaptquad) compiles in this process."""
+    from ..parallel import ProcessExecutor
+
+    kinds = list(controllers.names() if kinds is None else kinds)
+    todo = [k for k in kinds if k not in _loaded and k in _BUILTIN]
+    n = min(len(todo), workers or os.cpu_count() or 1)
+    took: dict[str, float] = {}
+    if n > 1:
+        with ProcessExecutor(n) as ex:
+            for i, dt in ex.map_unordered(warm, todo):
+                took[todo[i]] = dt
+                if log is not None:
+                    log(f"kernel driver {todo[i]!r} ready ({dt:.0f} s)")
+    for k in kinds:  # loads from the cache (compiles here when n <= 1)
+        dt = warm(k)
+        took.setdefault(k, dt)
+    return took
+
+
 def _prune(d: Path, kind: str, keep: Path) -> None:
     """Remove all but the newest generated drivers of ``kind`` and their numba cache files."""
     old = sorted((p for p in d.glob(f"adaptquad_driver_{kind}_*.py") if p != keep),
@@ -160,5 +199,5 @@ def _prune(d: Path, kind: str, keep: Path) -> None:
                 pass
 
 
-__all__ = ["kernel", "cache_dir", "layout", "plant", "reference", "disturbance", "observer",
-           "index", "controllers"]
+__all__ = ["kernel", "warm", "compile_drivers", "cache_dir", "layout", "plant", "reference",
+           "disturbance", "observer", "index", "controllers"]

@@ -34,6 +34,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.extending import register_jitable
 
 import adaptquad.kernels.controllers.adaptive as C  # @controller
 from adaptquad.kernels import disturbance, index, observer, plant, reference
@@ -61,6 +62,9 @@ S_Y = C.LAYOUT.S_Y
 R_Y = C.LAYOUT.R_Y
 
 _JIT = {"cache": True, "fastmath": False, "error_model": "numpy"}
+# helpers called with constant arguments: overloads, compiled once per argument type (a
+# dispatcher would compile once per literal value: _finalize three times)
+_CONST = {"fastmath": False, "error_model": "numpy"}
 _INL = {**_JIT, "inline": "always"}
 
 
@@ -93,7 +97,7 @@ def _init_lane(B, ln):
 # ------------------------------------------------------------------------------------------------
 # Lane loops (one call per step / stage)
 # ------------------------------------------------------------------------------------------------
-@njit(**_JIT)
+@register_jitable(**_CONST)
 def _trig_lanes(B, ts, do_xy, do_ref):
     for ln in range(W):
         plant.trig(B, ln, do_xy)
@@ -137,13 +141,13 @@ def _prepare_lanes(B, t, dense):
         disturbance.prepare(B, ln, t, dense)
 
 
-@njit(**_JIT)
+@register_jitable(**_CONST)
 def _stage_d(B, which):
     for ln in range(W):
         disturbance.stage(B, ln, which)
 
 
-@njit(**_JIT)
+@register_jitable(**_CONST)
 def _stage_lanes(B, h, first):
     """After a stage: acc (+)= c k; yt = y + h k."""
     if first:
@@ -194,7 +198,7 @@ def _record(B, ln, t, row):
     C.record(B, ln, row)
 
 
-@njit(**_JIT)
+@register_jitable(**_CONST)
 def _finalize(B, ln, status, t_end, n_samples, t_final, tc, S):
     """Summary row of lane ln."""
     index.summarise(B, ln, status, t_end, n_samples, t_final, tc, S)

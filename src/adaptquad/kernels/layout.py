@@ -35,6 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numba
+from numba.extending import register_jitable
 
 W = 8  # lanes per block (one zmm of float64; 4 and 16 measured slower)
 MAX_SCHEDULE = 8  # parameter steps per flight (Sim 1 uses 3)
@@ -205,23 +206,26 @@ def fingerprint(ctrl: ControllerLayout) -> tuple:
 # The only row arithmetic: a value of lane ``ln`` in row ``row`` of a block buffer
 # ------------------------------------------------------------------------------------------------
 # the accessors are left to LLVM's inliner (they are one load or store): inlining them at
-# numba's IR level, at thousands of call sites, doubled the compile time
+# numba's IR level, at thousands of call sites, doubled the compile time. They are overloads
+# (register_jitable), not dispatchers: a dispatcher compiles once per literal argument (every
+# row constant: 92 compilations, 11 s), an overload once per argument type
 _INL = {"cache": True, "fastmath": False, "error_model": "numpy"}
+_ACC = {"fastmath": False, "error_model": "numpy"}
 
 
-@numba.njit(**_INL)
+@register_jitable(**_ACC)
 def par(B, col, ln):
     """Parameter column ``col`` (a P offset) of lane ``ln``."""
     return B[(P0 + col) * W + ln]
 
 
-@numba.njit(**_INL)
+@register_jitable(**_ACC)
 def get(B, row, ln):
     """Row ``row`` (a scratch row, or a state row ``Y + i`` / ``YT + i``...) of lane ``ln``."""
     return B[row * W + ln]
 
 
-@numba.njit(**_INL)
+@register_jitable(**_ACC)
 def put(B, row, ln, v):
     B[row * W + ln] = v
 
