@@ -12,11 +12,13 @@
 * a baseline: the same closed loop in plain numpy and integrated by one
   ``scipy.integrate.solve_ivp`` call per flight (RK45, rtol 1e-6), controller evaluated inside the
   right-hand side (continuous in time): :meth:`adaptquad.reference_model.ReferenceModel.
-  run_continuous`;
+  run_continuous`, on a fixed set of flights (sim3 with the paper's row-1 gains, and with
+  (Lambda, Gamma1, K_D) scaled by 0.5 and by 2: ``BASELINE_GAIN_FACTORS``), so that its cost, and
+  the speed-up against it, do not depend on random draws;
 * agreement: the tight-tolerance reference (DOP853, rtol 1e-10, atol 1e-12) with the kernel's
   zero-order hold, integrated piecewise over each step (:func:`adaptquad.reference_model.
-  ReferenceModel.run`), against the kernel's final states (28: plant 12, a_hat 4, D_hat 4,
-  kappa 8).
+  ReferenceModel.run`) of the same flights, against the kernel's final states (28: plant 12,
+  a_hat 4, D_hat 4, kappa 8).
 
 Both scipy loops are the one independent reference model of the tests
 (:mod:`adaptquad.reference_model`, derived there from the paper and its errata); it shares no
@@ -50,6 +52,10 @@ BASELINE_ATOL = 1e-8
 REF_RTOL = 1e-10
 REF_ATOL = 1e-12
 AGREEMENT_TOL = 1e-6
+# the baseline's flights: sim3 with its own gains (the paper's Table 2 row 1) and with
+# (Lambda, Gamma1, K_D) all scaled by each of these factors; fixed, so that the baseline costs
+# the same in every run (drawn at random, its cost varied about 10x with the flights drawn)
+BASELINE_GAIN_FACTORS = (1.0, 0.5, 2.0)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -282,24 +288,30 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     out["results_independent_of_threads"] = bool(same)
     log(f"1 thread: {one['flight_steps_per_s']:.3g} steps/s, same results {same}")
 
-    # ---- baseline and agreement on completed flights of the stable set -----------------------
-    ok_idx = np.where(codes_s == K.ST_OK)[0][:baseline_flights]
+    # ---- baseline: a fixed set of flights (its cost depends on the flights: not random ones) ---
+    factors = BASELINE_GAIN_FACTORS[:max(0, min(baseline_flights, len(BASELINE_GAIN_FACTORS)))]
+    P_bl = np.tile(P0, (len(factors), 1))
+    for i, f in enumerate(factors):
+        for n in GAINS:
+            P_bl[i, KA.PAR.slice(n)] *= f
+    S_bl = _run_kernel(P_bl, dt, ratio, n_steps) if len(factors) else np.zeros((0, KA.N_S))
     out["baseline_method"] = (f"solve_ivp RK45 rtol {BASELINE_RTOL:g} atol {BASELINE_ATOL:g}, "
                               "numpy, controller inside the RHS (continuous), one call per flight")
+    out["baseline_gain_factors"] = list(factors)
     bl_wall = 0.0
     bl_time = 0.0
     bl_nfev = []
     bl_diff = []
-    for i in ok_idx:
-        sci = _with_gains_of(sc, P_stab[i])
+    for i, f in enumerate(factors):
+        sci = _with_gains_of(sc, P_bl[i])
         t0 = time.perf_counter()
         yb, nfev, status = baseline_flight(sci, duration)
         bl_wall += time.perf_counter() - t0
         bl_time += duration
         bl_nfev.append(int(nfev))
-        bl_diff.append(float(np.max(np.abs(yb - S_stab[i, K.S_Y:K.S_Y + KA.N_Y]))))
-        log(f"baseline flight {i}: nfev {nfev}, status {status}")
-    out["baseline_flights"] = len(ok_idx)
+        bl_diff.append(float(np.max(np.abs(yb - S_bl[i, K.S_Y:K.S_Y + KA.N_Y]))))
+        log(f"baseline flight (gains x {f:g}): nfev {nfev}, status {status}")
+    out["baseline_flights"] = len(factors)
     out["baseline_wall_s"] = bl_wall
     out["baseline_nfev"] = bl_nfev
     if bl_wall > 0:
@@ -319,12 +331,12 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     ad = min(duration, float(agreement_duration_s))
     ad = round(ad / tc) * tc
     n_ad = int(round(ad / dt))
-    S_ad = _run_kernel(P_stab[ok_idx], dt, ratio, n_ad) if len(ok_idx) else None
+    S_ad = _run_kernel(P_bl, dt, ratio, n_ad) if len(factors) else None
     diffs = []
     per_group = {"plant": [], "a_hat": [], "D_hat": [], "kappa": []}
     ref_wall = 0.0
-    for j, i in enumerate(ok_idx):
-        sci = _with_gains_of(sc, P_stab[i])
+    for j, f in enumerate(factors):
+        sci = _with_gains_of(sc, P_bl[j])
         t0 = time.perf_counter()
         yr, _ = zoh_reference(sci, ad)
         ref_wall += time.perf_counter() - t0
@@ -335,7 +347,7 @@ def run_bench(n_flights: int = 512, seed: int = 0,
         per_group["a_hat"].append(float(np.max(d[KA.ST.slice("a_hat")])))
         per_group["D_hat"].append(float(np.max(d[KA.ST.slice("d_hat")])))
         per_group["kappa"].append(float(np.max(d[K.Y_KAPPA:K.Y_KAPPA + 8])))
-        log(f"reference flight {i}: max diff {diffs[-1]:.3g}")
+        log(f"reference flight (gains x {f:g}): max diff {diffs[-1]:.3g}")
     out["agreement_method"] = (f"solve_ivp DOP853 rtol {REF_RTOL:g} atol {REF_ATOL:g}, "
                                "zero-order hold, one call per hold interval")
     out["agreement_duration_s"] = ad
