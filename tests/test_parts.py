@@ -48,10 +48,16 @@ def test_driver_is_generated_per_controller_and_keyed_by_sources(tmp_path, monke
         kernels._source("nope")
 
 
-def test_drivers_compile_side_by_side():
-    """compile_drivers: each driver ready (compiled in a worker or loaded); unknown kinds fail."""
-    took = kernels.compile_drivers(["adaptive", "pid"], workers=2)
+def test_drivers_compile_side_by_side(monkeypatch):
+    """compile_drivers: each driver made ready in a worker process, then loaded here; unknown
+    kinds fail."""
+    monkeypatch.setattr(kernels, "_loaded", {})  # none loaded: both go to the workers
+    said = []
+    took = kernels.compile_drivers(["adaptive", "pid"], workers=2, log=said.append)
     assert sorted(took) == ["adaptive", "pid"] and all(t >= 0.0 for t in took.values())
+    assert sorted(m.split(" (")[0] for m in said) == ["kernel driver 'adaptive' ready",
+                                                      "kernel driver 'pid' ready"]
+    assert sorted(kernels._loaded) == ["adaptive", "pid"]
     assert kernels._loaded["pid"] is kernels.kernel("pid")
     with pytest.raises(ValueError, match="unknown controller kind 'nope'"):
         kernels.compile_drivers(["nope"])

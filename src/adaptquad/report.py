@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from .fileio import write_atomic
-from .kernels import compile_drivers
 from .scenario import OUTPUTS, Tuning, load_scenario
 
 # Table 2 of the paper, as printed (the 4th line of row 1 is missing in the paper; row 2's
@@ -170,6 +169,7 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
 def _reproduce(out: Path, quick: bool, progress: bool, budget: Tuning | None,
                settings: tuple[int, ...], workers: int | None) -> Path:
     from . import plots
+    from .kernels import compile_drivers
     from .objective import tune_scenario
     from .simulate import simulate
 
