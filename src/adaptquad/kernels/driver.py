@@ -13,8 +13,11 @@ estimate and the composite control, the rotor commands and limits, the index's t
 four RK4 stages, each the derivative of the plant, the controller's states and the observer;
 then the controller's post-step (projection), the exosystem's exact step and the divergence check.
 Every per-step computation is a loop over the W lanes that calls a part's ``inline="always"``
-function of one lane; with compile-time row offsets and one base pointer LLVM vectorises the lane
-loops. libm sin / cos do not vectorise: they run in separate lane loops (``_trig_lanes``). A lane
+function of one lane, with compile-time row offsets and one base pointer. The lane loops are
+scalar code: LLVM's loop vectoriser gives up on bodies this large (conditional expressions become
+branches), and numba leaves its SLP vectoriser off; their trip count is kept opaque (``_lanes``)
+so that LLVM does not unroll them fully either (issue 13, bench/README.md). libm sin / cos run in
+lane loops of their own (``_trig_lanes``). A lane
 loop marked ``# @specialise: flag, ...`` is written once; the generator compiles one copy per
 value of its flags (constants there, so the branches they select fold away before LLVM
 vectorises) behind a dispatcher of the same name.
@@ -98,6 +101,14 @@ def _init_lane(B, ln):
 # Lane loops (one call per step / stage)
 # ------------------------------------------------------------------------------------------------
 @register_jitable(**_CONST)
+def _lanes(B):
+    """W, as a value LLVM does not know: a loop of constant trip count W is fully unrolled,
+    and numba leaves LLVM's SLP vectoriser off, so the unrolled lanes ran as scalar code; with
+    the count opaque the loop stays a loop (13-14 % faster on a Zen 1 CPU, the same results)."""
+    return B.size // N_ROWS
+
+
+@register_jitable(**_CONST)
 def _trig_lanes(B, ts, do_xy, do_ref):
     for ln in range(W):
         plant.trig(B, ln, do_xy)
@@ -110,7 +121,7 @@ def _trig_lanes(B, ts, do_xy, do_ref):
 @njit(**_JIT)
 def _deriv_lanes(B, dense, m1_used):
     """One RK4 stage's derivative of every lane: plant, controller states, observer."""
-    for ln in range(W):
+    for ln in range(_lanes(B)):
         d0, d1, d2, d3 = disturbance.current(B, ln)
         plant.deriv(B, ln, d0, d1, d2, d3)
         qd, qd1, qd2 = reference.desired(B, ln)
@@ -122,7 +133,7 @@ def _deriv_lanes(B, dense, m1_used):
 @njit(**_JIT)
 def _ctrl_lanes(B, t, tc, dense):
     """A control sample of every lane: command, composite control, rotors, index terms."""
-    for ln in range(W):
+    for ln in range(_lanes(B)):
         qd, qd1, qd2 = reference.desired(B, ln)
         v = C.command(B, ln, qd, qd1, qd2)
         dh = observer.estimate(B, ln, dense)
@@ -136,14 +147,14 @@ def _ctrl_lanes(B, t, tc, dense):
 # @specialise: dense
 @njit(**_JIT)
 def _prepare_lanes(B, t, dense):
-    for ln in range(W):
+    for ln in range(_lanes(B)):
         plant.prepare(B, ln)
         disturbance.prepare(B, ln, t, dense)
 
 
 @register_jitable(**_CONST)
 def _stage_d(B, which):
-    for ln in range(W):
+    for ln in range(_lanes(B)):
         disturbance.stage(B, ln, which)
 
 
@@ -152,13 +163,13 @@ def _stage_lanes(B, h, first):
     """After a stage: acc (+)= c k; yt = y + h k."""
     if first:
         for i in range(N_Y):
-            for ln in range(W):
+            for ln in range(_lanes(B)):
                 kk = get(B, DY + i, ln)
                 put(B, ACC + i, ln, kk)
                 put(B, YT + i, ln, get(B, Y + i, ln) + h * kk)
     else:
         for i in range(N_Y):
-            for ln in range(W):
+            for ln in range(_lanes(B)):
                 kk = get(B, DY + i, ln)
                 put(B, ACC + i, ln, get(B, ACC + i, ln) + 2.0 * kk)
                 put(B, YT + i, ln, get(B, Y + i, ln) + h * kk)
@@ -169,16 +180,16 @@ def _stage_lanes(B, h, first):
 def _combine_lanes(B, h6, dense):
     """y = y + h6 (k1 + 2 k2 + 2 k3 + k4), the parts' post-step, yt = y."""
     for i in range(N_Y):
-        for ln in range(W):
+        for ln in range(_lanes(B)):
             put(B, Y + i, ln, get(B, Y + i, ln) + h6 * (get(B, ACC + i, ln) + get(B, DY + i, ln)))
-    for ln in range(W):
+    for ln in range(_lanes(B)):
         C.after_step(B, ln)
-    for ln in range(W):
+    for ln in range(_lanes(B)):
         disturbance.advance(B, ln, dense)
-    for ln in range(W):
+    for ln in range(_lanes(B)):
         index.status(B, ln, C.status(B, ln), N_Y)
     for i in range(N_Y):
-        for ln in range(W):
+        for ln in range(_lanes(B)):
             put(B, YT + i, ln, get(B, Y + i, ln))
 
 
