@@ -13,11 +13,11 @@ estimate and the composite control, the rotor commands and limits, the index's t
 four RK4 stages, each the derivative of the plant, the controller's states and the observer;
 then the controller's post-step (projection), the exosystem's exact step and the divergence check.
 Every per-step computation is a loop over the W lanes that calls a part's ``inline="always"``
-function of one lane, with compile-time row offsets and one base pointer. The lane loops are
-scalar code: LLVM's loop vectoriser gives up on bodies this large (conditional expressions become
-branches), and numba leaves its SLP vectoriser off; their trip count is kept opaque (``_lanes``)
-so that LLVM does not unroll them fully either (issue 13, bench/README.md). libm sin / cos run in
-lane loops of their own (``_trig_lanes``). A lane
+function of one lane, with compile-time row offsets and one base pointer, so that LLVM's loop
+vectoriser packs lanes into SIMD registers: the accessors are intrinsics (no calls in the loop),
+the trip count is opaque (``_lanes``: a constant one is unrolled fully, and numba runs the SLP
+vectoriser off), min / max are selects (``layout.fmax``). libm sin / cos do not vectorise: they
+run in lane loops of their own (``_trig_lanes``). A lane
 loop marked ``# @specialise: flag, ...`` is written once; the generator compiles one copy per
 value of its flags (constants there, so the branches they select fold away before LLVM
 vectorises) behind a dispatcher of the same name.
@@ -52,6 +52,7 @@ from adaptquad.kernels.layout import (
     Y,
     get,
     load_params,
+    opaque,
     par,
     put,
 )
@@ -102,10 +103,11 @@ def _init_lane(B, ln):
 # ------------------------------------------------------------------------------------------------
 @register_jitable(**_CONST)
 def _lanes(B):
-    """W, as a value LLVM does not know: a loop of constant trip count W is fully unrolled,
-    and numba leaves LLVM's SLP vectoriser off, so the unrolled lanes ran as scalar code; with
-    the count opaque the loop stays a loop (13-14 % faster on a Zen 1 CPU, the same results)."""
-    return B.size // N_ROWS
+    """W, as a value LLVM cannot constant-fold (``layout.opaque``). With a constant trip count
+    LLVM unrolls a lane loop fully, and numba runs its SLP vectoriser off, so the unrolled lanes
+    stay scalar code; with the count unknown the loop vectoriser takes the loop. (``B.size //
+    N_ROWS`` was not enough: inlined into ``fly_batch``, B's size is a constant again.)"""
+    return opaque(W)
 
 
 @register_jitable(**_CONST)

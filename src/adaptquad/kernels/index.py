@@ -22,6 +22,7 @@ from .layout import (
     ST_SPEED,
     ST_STOPPED,
     Y,
+    fmax,
     get,
     par,
     part_layout,
@@ -205,8 +206,8 @@ def cost(B, ln, st0, st1, st2, st3):
 @njit(**_INL)
 def lower_bound(B, ln):
     """The cost's lower bound of the early stop (settling = max(last excursion, 0))."""
-    return cost(B, ln, max(get(B, _LEXC, ln), 0.0), max(get(B, _LEXC + 1, ln), 0.0),
-                max(get(B, _LEXC + 2, ln), 0.0), max(get(B, _LEXC + 3, ln), 0.0))[3]
+    return cost(B, ln, fmax(get(B, _LEXC, ln), 0.0), fmax(get(B, _LEXC + 1, ln), 0.0),
+                fmax(get(B, _LEXC + 2, ln), 0.0), fmax(get(B, _LEXC + 3, ln), 0.0))[3]
 
 
 @njit(**_INL)
@@ -214,10 +215,10 @@ def _settle(le, status, last_sample, t_final):
     """Settling time of one output (eq. 28): the last excursion from the band, or the whole
     flight when the output is outside the band at the last sample or the flight diverged."""
     if status == ST_STOPPED:
-        return max(le, 0.0)
+        return fmax(le, 0.0)
     if status != ST_OK or le >= last_sample:
         return t_final
-    return max(le, 0.0)
+    return fmax(le, 0.0)
 
 
 @njit(**_INL)

@@ -23,7 +23,7 @@ k1 + 2 k2 + 2 k3, each ``MAX_Y`` rows: the plant's 12 states and the observer's 
 rows for every controller), then the controller's. The parameters come last because their number
 depends on the controller; everything before them has the same row for every controller. The
 rows of the controller scratch and of P are known once the common parts are declared (``seal``);
-only the njit accessors below read them, at compile time.
+only the accessors below (numba intrinsics) read them, at compile time.
 Summary rows and record rows end with the whole state ``Y`` (then the controller's own columns).
 
 A controller declares its fields with :func:`controller_layout`; see
@@ -35,7 +35,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numba
-from numba.extending import register_jitable
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 
 W = 8  # lanes per block (one zmm of float64; 4 and 16 measured slower)
 MAX_SCHEDULE = 8  # parameter steps per flight (Sim 1 uses 3)
@@ -205,29 +207,98 @@ def fingerprint(ctrl: ControllerLayout) -> tuple:
 # ------------------------------------------------------------------------------------------------
 # The only row arithmetic: a value of lane ``ln`` in row ``row`` of a block buffer
 # ------------------------------------------------------------------------------------------------
-# the accessors are left to LLVM's inliner (they are one load or store): inlining them at
-# numba's IR level, at thousands of call sites, doubled the compile time. They are overloads
-# (register_jitable), not dispatchers: a dispatcher compiles once per literal argument (every
-# row constant: 92 compilations, 11 s), an overload once per argument type
+# The accessors are numba intrinsics: each call site becomes one address computation and one
+# load or store in the caller's LLVM IR. As functions (register_jitable or njit) they were calls
+# until LLVM's final inlining, after its loop vectoriser had already seen them: no lane loop
+# vectorised (issue 13, bench/README.md). Inlined at numba's IR level instead, at thousands of call
+# sites, they doubled the compile time. The address is the buffer's data pointer plus
+# (row * W + ln), with no wraparound of negative indices (every row and lane is >= 0) and, like
+# numba's own indexing by default, no bounds check.
 _INL = {"cache": True, "fastmath": False, "error_model": "numpy"}
-_ACC = {"fastmath": False, "error_model": "numpy"}
 
 
-@register_jitable(**_ACC)
-def par(B, col, ln):
+def _is_block(B) -> bool:
+    return (isinstance(B, types.Array) and B.ndim == 1 and B.dtype == types.float64
+            and B.layout == "C")
+
+
+def _address(context, builder, sig, args, base):
+    """Pointer to element (base + row) * W + ln of block buffer args[0]."""
+    intp = types.intp
+    row = context.cast(builder, args[1], sig.args[1], intp)
+    lane = context.cast(builder, args[2], sig.args[2], intp)
+    ary = context.make_array(sig.args[0])(context, builder, args[0])
+    if base:
+        row = builder.add(row, context.get_constant(intp, base))
+    idx = builder.add(builder.mul(row, context.get_constant(intp, W)), lane)
+    return builder.gep(ary.data, [idx], inbounds=True)
+
+
+@intrinsic
+def par(typingctx, B, col, ln):
     """Parameter column ``col`` (a P offset) of lane ``ln``."""
-    return B[(P0 + col) * W + ln]
+    if not (_is_block(B) and isinstance(col, types.Integer) and isinstance(ln, types.Integer)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        return builder.load(_address(context, builder, sig, args, P0))
+
+    return types.float64(B, col, ln), codegen
 
 
-@register_jitable(**_ACC)
-def get(B, row, ln):
+@intrinsic
+def get(typingctx, B, row, ln):
     """Row ``row`` (a scratch row, or a state row ``Y + i`` / ``YT + i``...) of lane ``ln``."""
-    return B[row * W + ln]
+    if not (_is_block(B) and isinstance(row, types.Integer) and isinstance(ln, types.Integer)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        return builder.load(_address(context, builder, sig, args, 0))
+
+    return types.float64(B, row, ln), codegen
 
 
-@register_jitable(**_ACC)
-def put(B, row, ln, v):
-    B[row * W + ln] = v
+@intrinsic
+def put(typingctx, B, row, ln, v):
+    """Set row ``row`` of lane ``ln`` to ``v`` (a number, stored as float64)."""
+    if not (_is_block(B) and isinstance(row, types.Integer) and isinstance(ln, types.Integer)
+            and isinstance(v, (types.Float, types.Integer, types.Boolean))):
+        return None
+
+    def codegen(context, builder, sig, args):
+        val = context.cast(builder, args[3], sig.args[3], types.float64)
+        builder.store(val, _address(context, builder, sig, args, 0))
+        return context.get_dummy_value()
+
+    return types.void(B, row, ln, v), codegen
+
+
+@intrinsic
+def opaque(typingctx, x):
+    """``x`` unchanged, through an empty inline-assembly statement that LLVM cannot see through
+    (a loop bound it cannot constant-fold: see ``driver._lanes``)."""
+    if not isinstance(x, types.Integer):
+        return None
+
+    def codegen(context, builder, sig, args):
+        v = context.cast(builder, args[0], sig.args[0], types.intp)
+        llty = context.get_value_type(types.intp)
+        return builder.asm(ir.FunctionType(llty, [llty]), "", "=r,0", [v], side_effect=False)
+
+    return types.intp(x), codegen
+
+
+# Python's max(a, b) / min(a, b) of two floats, the same values (NaN and signed zeros included:
+# max returns b only if b > a), written as a select: numba's builtin calls a comparison helper,
+# and a call keeps the lane loop around it from vectorising
+@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def fmax(a, b):
+    return b if b > a else a
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def fmin(a, b):
+    return b if b < a else a
 
 
 # status codes -----------------------------------------------------------------------------

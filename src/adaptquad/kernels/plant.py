@@ -12,7 +12,7 @@ import math
 
 from numba import njit
 
-from .layout import DY, MAX_SCHEDULE, YT, Y, get, par, part_layout, put
+from .layout import DY, MAX_SCHEDULE, YT, Y, fmax, fmin, get, par, part_layout, put
 
 PAR, STATE, SCR, _, REC = part_layout(
     "plant",
@@ -117,13 +117,13 @@ def attitude_priority(w0, w1, w2, w3, t, wmin2, wmax2):
     a1 = w1 - t
     a2 = w2 - t
     a3 = w3 - t
-    hi = max(max(a0, a1), max(a2, a3))
-    lo = min(min(a0, a1), min(a2, a3))
+    hi = fmax(fmax(a0, a1), fmax(a2, a3))
+    lo = fmin(fmin(a0, a1), fmin(a2, a3))
     span = hi - lo
     room = wmax2 - wmin2
     k = room / span if span > room else 1.0
-    tt = min(t, wmax2 - k * hi)
-    tt = max(tt, wmin2 - k * lo)
+    tt = fmin(t, wmax2 - k * hi)
+    tt = fmax(tt, wmin2 - k * lo)
     need = (t + hi > wmax2) | (t + lo < wmin2)
     return tt + k * a0, tt + k * a1, tt + k * a2, tt + k * a3, need
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..layout import DY, ST_ESTIMATE, ST_OK, YT, Y, controller_layout, get, par, put
+from ..layout import DY, ST_ESTIMATE, ST_OK, YT, Y, controller_layout, fmax, fmin, get, par, put
 from ..plant import _AT, _JRON, P_G, P_LIMITS_ON, P_NOMINAL
 
 NAME = "adaptive"
@@ -190,7 +190,7 @@ def after_step(B, ln):
     pm = (aw == AW_PROJECTION) | (aw == AW_BOTH)
     for i in range(4):
         ya = get(B, Y + Y_AHAT + i, ln)
-        yc = min(max(ya, par(B, P_PROJ_LO + i, ln)), par(B, P_PROJ_HI + i, ln))
+        yc = fmin(fmax(ya, par(B, P_PROJ_LO + i, ln)), par(B, P_PROJ_HI + i, ln))
         put(B, Y + Y_AHAT + i, ln, yc if pm else ya)
 
 

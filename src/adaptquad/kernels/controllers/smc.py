@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..layout import Y, controller_layout, get, par, put
+from ..layout import Y, controller_layout, fmax, fmin, get, par, put
 from ..plant import invert_nominal
 from .defaults import after_sample, after_step, deriv, estimate, reset, status  # noqa: F401
 from .defaults import results as _results
@@ -47,7 +47,7 @@ def _alpha(B, ln, i, qd, qd1, qd2):
     sig = ed + lam * e
     put(B, _SIG + i, ln, sig)
     x = sig / par(B, P_PHI + i, ln)
-    sat = min(max(x, -1.0), 1.0)
+    sat = fmin(fmax(x, -1.0), 1.0)
     return qd2[i] - lam * ed - par(B, P_K + i, ln) * sig - par(B, P_ETA + i, ln) * sat
 
 
