@@ -1,0 +1,99 @@
+"""Bit-identity of two source trees: capture the kernel's outputs on many configurations, compare.
+
+    PYTHONPATH=OLD/src python bench/golden.py capture old.npz
+    PYTHONPATH=NEW/src python bench/golden.py capture new.npz
+    python bench/golden.py compare old.npz new.npz      # exit status 1 if any array differs
+
+The configurations (21): sims 1-3, hover and sim3-uncertain; sim3 with every observer model and
+structure and every anti-windup mode; pid, lqr and smc on sim1 and sim3. For each, one
+``simulate`` (time, states, estimates, kappa, rotor speeds, commands, disturbance estimate,
+Lyapunov function) and a batch of 37 copies of it (every summary array), then 300 sim3 flights
+with gains uniform in [0.1, 5]^3 (seed 0): 278 arrays. Compile the drivers first
+(``adaptquad.kernels.compile_drivers``) to take the compilation out of the capture's time. A kernel
+change that claims "the same results" is checked with this before it is committed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+RECORDS = ("t", "states", "estimates", "kappa", "w_app", "u_cmd", "disturbance_estimate",
+           "lyapunov")
+
+
+def configurations() -> list[tuple[str, dict]]:
+    cfgs = [(s, {}) for s in ("sim1", "sim2", "sim3", "hover", "sim3-uncertain")]
+    for model in ("nominal", "estimate", "true"):
+        for structure in ("two-gain", "paper"):
+            cfgs.append(("sim3", {"observer.model": model, "observer.structure": structure}))
+    for aw in ("none", "projection", "freeze", "both"):
+        cfgs.append(("sim3", {"adaptation.antiwindup": aw}))
+    for kind in ("pid", "lqr", "smc"):
+        for sim in ("sim1", "sim3"):
+            cfgs.append((sim, {"controller.kind": kind, "observer.compensate": False}))
+    return cfgs
+
+
+def _summaries(S, prefix: str, out: dict) -> None:
+    for f in dir(S):
+        v = getattr(S, f)
+        if not f.startswith("_") and isinstance(v, np.ndarray):
+            out[f"{prefix}S.{f}"] = v
+
+
+def capture(path: str) -> int:
+    from adaptquad.scenario import load_scenario
+    from adaptquad.simulate import build_params, set_gains, simulate, simulate_batch
+
+    out: dict[str, np.ndarray] = {}
+    for i, (name, overrides) in enumerate(configurations()):
+        sc = load_scenario(name).replace(**overrides) if overrides else load_scenario(name)
+        r = simulate(sc)
+        key = f"{i}:{name}:{overrides}:"
+        for f in RECORDS:
+            out[key + f] = np.asarray(getattr(r, f))
+        _summaries(simulate_batch(np.tile(build_params(sc), (37, 1)), sc), key, out)
+    sc = load_scenario("sim3")
+    P = np.tile(build_params(sc), (300, 1))
+    set_gains(P, ["lambda", "gamma1", "k_d"], np.random.default_rng(0).uniform(0.1, 5, (300, 3)))
+    _summaries(simulate_batch(P, sc), "rand:", out)
+    np.savez(path, **out)
+    print(f"{len(out)} arrays -> {path}")
+    return 0
+
+
+def compare(a_path: str, b_path: str) -> int:
+    a, b = np.load(a_path), np.load(b_path)
+    bad = 0
+    for k in a.files:
+        if k not in b.files:
+            print("missing", k)
+            bad += 1
+            continue
+        x, y = a[k], b[k]
+        if x.shape != y.shape or not np.array_equal(x, y, equal_nan=True):
+            d = np.nanmax(np.abs(x - y)) if x.shape == y.shape else "shape"
+            print("DIFF", k, d)
+            bad += 1
+    bad += sum(1 for k in b.files if k not in a.files)
+    print(f"{len(a.files)} compared, {bad} differ")
+    return 1 if bad else 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("capture")
+    c.add_argument("out")
+    m = sub.add_parser("compare")
+    m.add_argument("a")
+    m.add_argument("b")
+    args = ap.parse_args(argv)
+    return capture(args.out) if args.cmd == "capture" else compare(args.a, args.b)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
