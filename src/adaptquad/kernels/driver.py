@@ -112,6 +112,7 @@ def _lanes(B):
 
 @register_jitable(**_CONST)
 def _trig_lanes(B, ts, do_xy, do_ref):
+    # a constant trip count here: the libm calls keep these loops scalar whatever the count
     for ln in range(W):
         plant.trig(B, ln, do_xy)
     if do_ref:

@@ -291,12 +291,12 @@ def opaque(typingctx, x):
 # Python's max(a, b) / min(a, b) of two floats, the same values (NaN and signed zeros included:
 # max returns b only if b > a), written as a select: numba's builtin calls a comparison helper,
 # and a call keeps the lane loop around it from vectorising
-@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+@numba.njit(**_INL, inline="always")
 def fmax(a, b):
     return b if b > a else a
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+@numba.njit(**_INL, inline="always")
 def fmin(a, b):
     return b if b < a else a
 
