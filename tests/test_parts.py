@@ -19,7 +19,7 @@ from adaptquad.kernels.controllers import adaptive as KA
 def test_layout_is_derived_and_disjoint():
     regions = {"params": [], "states": [], "scratch": []}
     for part in (kernels.plant, kernels.reference, kernels.disturbance, kernels.observer,
-                 kernels.index):
+                 kernels.index, kernels.rigid, kernels.tracking):
         regions["params"].append(part.PAR)
         if hasattr(part, "STATE"):
             regions["states"].append(part.STATE)
@@ -32,8 +32,15 @@ def test_layout_is_derived_and_disjoint():
     assert layout.N_P_COMMON == max(f.stop for f in regions["params"])
     assert KA.PAR.start == layout.N_P_COMMON and KA.ST.start == layout.N_Y_COMMON == 20
     assert KA.N_Y == 28 and K.Y_KAPPA == 12 and KA.Y_AHAT == 20 and KA.Y_DHAT == 24
+    # the variants' own states: the plant's and the reference's rows apart, after every
+    # controller's, inside the state block
+    ext_p, ext_r = kernels.rigid.EXT, kernels.tracking.EXT
+    assert layout.EXT0 == ext_p.start == layout.N_Y_COMMON + layout.MAX_CTRL_STATES
+    assert ext_p.stop <= ext_r.start == layout.EXT0 + layout.MAX_EXT_PLANT
+    assert ext_r.stop <= layout.MAX_Y
+    assert kernels.plant.N_EXT == kernels.reference.N_EXT == 0
     # every declared field has a unit and a meaning
-    for part in (kernels.plant, kernels.index, KA):
+    for part in (kernels.plant, kernels.index, kernels.rigid, kernels.tracking, KA):
         for f in part.PAR.fields.values():
             assert f.unit is not None and f.doc
 
@@ -46,6 +53,36 @@ def test_driver_is_generated_per_controller_and_keyed_by_sources(tmp_path, monke
     assert name != name_pid and "import adaptquad.kernels.controllers.pid as C" in text_pid
     with pytest.raises(ValueError, match="unknown controller kind 'nope'"):
         kernels._source("nope")
+
+
+def test_variant_drivers_swap_the_marked_modules():
+    """A plant or reference variant is the same template with one import swapped; the key
+    names them, in one order, and a variant's source keys only its own drivers."""
+    assert kernels.driver_key("adaptive") == "adaptive"
+    assert kernels.driver_key("pid", "rigid-body", "position") == "pid+rigid-body+position"
+    assert kernels._split("smc+position") == ("smc", "paper", "position")
+    with pytest.raises(ValueError, match="unknown plant dynamics"):
+        kernels.driver_key("adaptive", "flexible")
+    with pytest.raises(ValueError, match="bad driver key"):
+        kernels._split("adaptive+position+rigid-body")
+    name, text = kernels._source("adaptive")
+    name_r, text_r = kernels._source("adaptive+rigid-body")
+    name_t, text_t = kernels._source("adaptive+rigid-body+position")
+    assert "import adaptquad.kernels.plant as plant  # @plant" in text
+    assert "import adaptquad.kernels.rigid as plant" in text_r
+    assert "import adaptquad.kernels.reference as reference  # @reference" in text_r
+    assert "import adaptquad.kernels.tracking as reference" in text_t
+    assert len({name, name_r, name_t}) == 3
+    assert name_r.startswith("adaptquad_driver_adaptive_rigid_")
+    assert name_t.startswith("adaptquad_driver_adaptive_rigid_tracking_")
+    # the paper's driver does not depend on the variants' sources
+    saved = dict(kernels._VARIANT_SRC)
+    try:
+        kernels._VARIANT_SRC["rigid"] = b"# changed"
+        assert kernels._source("adaptive")[0] == name
+        assert kernels._source("adaptive+rigid-body")[0] != name_r
+    finally:
+        kernels._VARIANT_SRC.update(saved)
 
 
 def test_drivers_compile_side_by_side(monkeypatch):

@@ -256,7 +256,7 @@ def _decimation(sc: Scenario, points: int = 400) -> int:
 
 def _fly_chunk(task):
     """Worker task: fly samples [start, stop) with one gain set; return (raw, recorded)."""
-    from .simulate import _run, kind_of, set_design
+    from .simulate import _run, driver_of, set_design
 
     sc, seed, gains, start, stop, recorded, stream = task
     sim = sc.simulation
@@ -266,7 +266,7 @@ def _fly_chunk(task):
         set_design(P, sc, names, np.array([[v for _, v in gains]] * P.shape[0]))
     every = _decimation(sc) if recorded else 1
     n_rec = -(-_n_control(sc) // every) if recorded else 0
-    S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, every, kind_of(sc))
+    S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, every, driver_of(sc))
     rec = None
     if recorded:
         rec = {"t": R[0, :, K.R_T].copy(), "q": R[:, :, K.R_Y + 2:K.R_Y + 6].copy(),

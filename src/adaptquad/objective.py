@@ -25,7 +25,7 @@ import numpy as np
 
 from .kernels import names as K
 from .scenario import Scenario
-from .simulate import build_params, controller_of, kind_of, set_gains
+from .simulate import build_params, controller_of, driver_of, kind_of, set_gains
 
 
 class ScenarioObjective:
@@ -61,7 +61,7 @@ class ScenarioObjective:
         from .kernels import kernel
 
         P = self.rows(X, pbest)
-        kern = kernel(kind_of(self.scenario))
+        kern = kernel(driver_of(self.scenario))
         S, R = kern.empty_outputs(P.shape[0], 0)
         kern.fly_batch(P, self.dt, self.ratio, self.n_steps, 1, S, R)
         self.n_evaluations += P.shape[0]

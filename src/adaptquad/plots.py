@@ -159,6 +159,34 @@ def plot_xy(result_on, result_off=None, ax=None, fig: Figure | None = None,
     return fig
 
 
+def plot_path3d(result, fig: Figure | None = None) -> Figure:
+    """3-D tracking (a ``[trajectory]``): the flown path against p_d in 3-D, and the position
+    error |p - p_d| with its x, y, z parts over time."""
+    if fig is None:
+        fig = Figure(figsize=(12.0, 5.0), layout="constrained")
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    p, pd = result.states[:, :3], result.position_reference
+    ax.plot(pd[:, 0], pd[:, 1], pd[:, 2], "k--", lw=1.0, label="reference")
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], "C0", lw=1.2, label="flown")
+    ax.plot([p[0, 0]], [p[0, 1]], [p[0, 2]], "ks", label="start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    both = np.vstack([p, pd])
+    span = np.ptp(both, axis=0)
+    ax.set_box_aspect(np.maximum(span, 0.1 * max(span.max(), 1e-3)))  # equal scales
+    ax.legend(loc="best", fontsize="small")
+    ax2 = fig.add_subplot(1, 2, 2)
+    err = p - pd
+    for i, name in enumerate("xyz"):
+        ax2.plot(result.t, err[:, i], f"C{i + 1}", lw=1.0, label=f"{name} - {name}_d")
+    ax2.plot(result.t, np.linalg.norm(err, axis=1), "k", lw=1.4, label="|p - p_d|")
+    _time_axis(ax2, "position error [m]")
+    ax2.legend(loc="best", fontsize="small")
+    _title(fig, result, "3-D tracking")
+    return fig
+
+
 def plot_rotors(result, fig: Figure | None = None) -> Figure:
     """Fig. 9: commanded and applied rotor speeds with the limits [w_min, w_max] as lines."""
     fig, axes = _grid(fig, 2, 2)
@@ -377,4 +405,6 @@ def standard_figures(result) -> dict:
     }
     if result.scenario.observer.enabled:
         figs["disturbance"] = plot_disturbance(result)
+    if result.position_reference is not None:
+        figs["path3d"] = plot_path3d(result)
     return figs

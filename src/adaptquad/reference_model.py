@@ -343,7 +343,26 @@ class SMC(Controller):
         return nominal_inversion(self.nom, x, alpha, omega_r)
 
 
-CONTROLLERS = {"adaptive": Adaptive, "pid": PID, "lqr": LQR, "smc": SMC}
+class OpenLoop(Controller):
+    """The rotor-speed program of ``[openloop]``: w_i(t) = base + amplitude sin(omega t +
+    phase), as v = [cos(phi) cos(theta) u1, u2, u3, u4] with u = M w|w| (eq. 5, known b, d)."""
+
+    def __init__(self, sc, nom):
+        super().__init__(sc, nom)
+        g, v = sc.openloop, sc.vehicle
+        self.prog = [np.asarray(x, float) for x in (g.base_rad_s, g.amplitude_rad_s,
+                                                    g.omega_rad_s, g.phase_rad)]
+        self.M = rotor_matrix(v.b, v.d, v.L)
+
+    def command(self, t, x, xc, ref, omega_r):
+        base, amp, om, ph = self.prog
+        w = base + amp * np.sin(om * t + ph)
+        u = self.M @ (w * np.abs(w))
+        u[0] *= math.cos(x[3]) * math.cos(x[4])
+        return u
+
+
+CONTROLLERS = {"adaptive": Adaptive, "pid": PID, "lqr": LQR, "smc": SMC, "openloop": OpenLoop}
 
 
 class ReferenceModel:

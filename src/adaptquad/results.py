@@ -48,7 +48,8 @@ RESULT_FILES = ("scenario.toml", "metrics.json", "trajectory.csv", "trajectory.n
 
 _NPZ_FIELDS = ("t", "states", "estimates", "dhat_bias", "kappa", "chi", "reference",
                "reference_rate", "w_cmd", "w_app", "u_cmd", "u_app", "disturbance",
-               "disturbance_estimate", "true_params", "s", "lyapunov", "saturated")
+               "disturbance_estimate", "true_params", "s", "lyapunov", "saturated",
+               "position_reference")
 
 _OUT = ("z", "phi", "theta", "psi")
 _OUT_UNIT = ("m", "rad", "rad", "rad")
@@ -162,6 +163,8 @@ def provenance(*, command: Sequence[str] | str | None = None, scenario: str | No
 # ------------------------------------------------------------------------------ the writer
 def _write_csv(path: Path, result) -> None:
     cols = trajectory_columns()
+    if getattr(result, "position_reference", None) is not None:  # 3-D tracking's p_d
+        cols += [(f"{a}_ref_m", "position_reference", i) for i, a in enumerate("xyz")]
     data = []
     for _, attr, i in cols:
         a = np.asarray(getattr(result, attr))
@@ -177,7 +180,8 @@ def _write_csv(path: Path, result) -> None:
 
 
 def _write_npz(path: Path, result) -> None:
-    arrays = {n: np.asarray(getattr(result, n)) for n in _NPZ_FIELDS if hasattr(result, n)}
+    arrays = {n: np.asarray(getattr(result, n)) for n in _NPZ_FIELDS
+              if getattr(result, n, None) is not None}
     arrays["control_period_s"] = np.asarray(getattr(result, "control_period_s", np.nan))
     write_atomic(path, lambda fh: np.savez_compressed(fh, **arrays), mode="wb")
 

@@ -117,13 +117,13 @@ class RobustObjective:
     def flights(self, X: np.ndarray) -> np.ndarray:
         """Index of every (candidate, training sample): shape (n, K)."""
         from .performance import scenario_index
-        from .simulate import kind_of, set_design
+        from .simulate import driver_of, set_design
 
         X = np.atleast_2d(np.asarray(X, dtype=float))
         n = X.shape[0]
         P = np.tile(self.base, (n, 1))
         set_design(P, self.sc, self.names, np.repeat(X, self.k, axis=0))
-        tasks = [(P[a:a + ROWS_PER_TASK], self.dt, self.ratio, self.n_steps, kind_of(self.sc))
+        tasks = [(P[a:a + ROWS_PER_TASK], self.dt, self.ratio, self.n_steps, driver_of(self.sc))
                  for a in range(0, P.shape[0], ROWS_PER_TASK)]
         out: list[Any] = [None] * len(tasks)
         for i, S in self.executor.map_unordered(_fly_rows, tasks):

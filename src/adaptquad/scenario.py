@@ -37,7 +37,8 @@ TUNING_METHODS = ("cmaes", "de", "spso", "random", "paper-pso")
 GAIN_NAMES = ("lambda", "gamma1", "k_d", "gamma2")
 # the tunable gains of each controller kind (the kernel modules' GAINS; tests check they agree)
 CONTROLLER_GAINS = {"adaptive": GAIN_NAMES, "pid": ("ko", "kp", "ki", "kd"),
-                    "lqr": ("q_pos", "q_vel", "r"), "smc": ("lambda", "k", "eta", "phi")}
+                    "lqr": ("q_pos", "q_vel", "r"), "smc": ("lambda", "k", "eta", "phi"),
+                    "openloop": ()}
 DESIGN_NAMES = ("observer.pole", "observer.model", "adaptation.antiwindup", "rotors.priority")
 MAX_STEPS = 1e8  # integration steps per flight (28 h of flight at 1 ms)
 MAX_SUBREGIONS = 100_000
@@ -277,6 +278,161 @@ class Reference:
         return off + amp * np.sin(np.asarray(self.omega_rad_s) * t + np.asarray(self.phase_rad))
 
 
+TRAJECTORY_KINDS = ("none", "circle", "figure8", "waypoints")
+
+
+def _vec3(field_name: str, value: Any) -> tuple:
+    if not isinstance(value, list | tuple) or len(value) != 3:
+        raise ConfigError(field_name, value, "must be a list of 3 numbers [x, y, z]")
+    return tuple(check_finite(field_name, x) for x in value)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A 3-D position trajectory for the outer loop of ``[outer]`` (docs/plant.md, "3-D
+    tracking"); ``kind = "none"`` (the default) keeps the paper's output reference
+    ``[reference]``. With a trajectory, z_d follows it, psi_d = ``yaw_deg`` and the outer loop
+    commands roll and pitch.
+
+    - ``"circle"``: centre + size [cos(w t), sin(w t), 0], w = 2 pi / period_s;
+    - ``"figure8"``: centre + size [sin(w t), sin(2 w t) / 2, 0] (a lemniscate of Gerono);
+    - ``"waypoints"``: minimum-jerk segments (rest to rest) between consecutive
+      ``waypoints_m``, each ``segment_s`` long (a number, or one per segment), the first from
+      t = 0; then it holds the last waypoint.
+    """
+
+    kind: str = "none"
+    center_m: tuple = (0.0, 0.0, 1.0)
+    size_m: float = 1.0
+    period_s: float = 10.0
+    waypoints_m: tuple = ()
+    segment_s: Any = 2.0
+    yaw_deg: float = 0.0
+
+    def __post_init__(self):
+        from .kernels.tracking import MAX_SEGMENTS
+
+        _choice("trajectory.kind", self.kind, TRAJECTORY_KINDS)
+        object.__setattr__(self, "center_m", _vec3("trajectory.center_m", self.center_m))
+        object.__setattr__(self, "size_m", check_positive("trajectory.size_m", self.size_m))
+        object.__setattr__(self, "period_s",
+                           check_positive("trajectory.period_s", self.period_s))
+        object.__setattr__(self, "yaw_deg", check_finite("trajectory.yaw_deg", self.yaw_deg))
+        wps = self.waypoints_m
+        if not isinstance(wps, list | tuple):
+            raise ConfigError("trajectory.waypoints_m", wps, "must be a list of [x, y, z] points")
+        wps = tuple(_vec3("trajectory.waypoints_m", w) for w in wps)
+        object.__setattr__(self, "waypoints_m", wps)
+        n = max(len(wps) - 1, 0)
+        if self.kind == "waypoints" and not 1 <= n <= MAX_SEGMENTS:
+            raise ConfigError("trajectory.waypoints_m", [list(w) for w in wps],
+                              f"needs 2 to {MAX_SEGMENTS + 1} waypoints")
+        seg = self.segment_s
+        segs = list(seg) if isinstance(seg, list | tuple) else [seg] * n
+        if len(segs) != n:
+            raise ConfigError("trajectory.segment_s", seg,
+                              f"must be a number or a list of {n} durations (one per segment)")
+        for x in segs:
+            if check_finite("trajectory.segment_s", x) <= 0:
+                raise ConfigError("trajectory.segment_s", seg, "durations must be > 0 s")
+        object.__setattr__(self, "segment_s",
+                           seg if not isinstance(seg, list | tuple) else tuple(segs))
+
+    @property
+    def enabled(self) -> bool:
+        return self.kind != "none"
+
+    def segments(self) -> list[tuple[float, float, np.ndarray, np.ndarray]]:
+        """The minimum-jerk segments (t0, T, p0, dp) of ``"waypoints"``."""
+        if self.kind != "waypoints":
+            return []
+        wps = np.asarray(self.waypoints_m, dtype=float)
+        n = len(wps) - 1
+        seg = self.segment_s
+        durs = list(seg) if isinstance(seg, tuple) else [float(seg)] * n
+        t0 = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+        return [(float(t0[j]), float(durs[j]), wps[j], wps[j + 1] - wps[j]) for j in range(n)]
+
+    def sines(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(offset (3,), amplitude, omega, phase (6,): two sines per axis x, y, z)."""
+        amp, om, ph = np.zeros(6), np.zeros(6), np.zeros(6)
+        w = 2 * math.pi / self.period_s
+        off = np.asarray(self.center_m, dtype=float)
+        r = self.size_m
+        if self.kind == "circle":
+            amp[0], om[0], ph[0] = r, w, math.pi / 2  # x = r cos(w t)
+            amp[2], om[2] = r, w  # y = r sin(w t)
+        elif self.kind == "figure8":
+            amp[0], om[0] = r, w
+            amp[2], om[2] = r / 2, 2 * w
+        elif self.kind == "waypoints":
+            off = np.zeros(3)
+        return off, amp, om, ph
+
+    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p_d, p_d_dot, p_d_ddot) at times t, each (len(t), 3): the kernel's trajectory,
+        in numpy (for plots and tests)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        off, amp, om, ph = self.sines()
+        p = np.tile(off, (len(t), 1))
+        v = np.zeros_like(p)
+        a = np.zeros_like(p)
+        for i in range(6):
+            ax = i // 2
+            arg = om[i] * t + ph[i]
+            p[:, ax] += amp[i] * np.sin(arg)
+            v[:, ax] += amp[i] * om[i] * np.cos(arg)
+            a[:, ax] -= amp[i] * om[i] ** 2 * np.sin(arg)
+        segs = self.segments()
+        if segs:
+            j = np.zeros(len(t), dtype=int)
+            for k, (t0, *_rest) in enumerate(segs):
+                j[t >= t0] = k
+            t0 = np.array([sg[0] for sg in segs])[j]
+            T = np.array([sg[1] for sg in segs])[j]
+            p0 = np.array([sg[2] for sg in segs])[j]
+            dp = np.array([sg[3] for sg in segs])[j]
+            s_ = (t - t0) / T
+            u = np.clip(s_, 0, 1)[:, None]
+            inside = ((s_ > 0) & (s_ < 1))[:, None]
+            p += p0 + dp * u ** 3 * (10 - 15 * u + 6 * u ** 2)
+            v += np.where(inside, dp * u ** 2 * (30 - 60 * u + 30 * u ** 2) / T[:, None], 0)
+            a += np.where(inside, dp * u * (60 - 180 * u + 120 * u ** 2) / T[:, None] ** 2, 0)
+        return p, v, a
+
+
+@dataclass(frozen=True)
+class Outer:
+    """The outer position loop of a ``[trajectory]``: a = p_d_ddot + kv (p_d_dot - p_dot) +
+    kp (p_d - p) + ki int (p_d - p) dt in x and y (the integral rejects a steady wind), turned
+    into roll and pitch commands (at most ``max_tilt_deg``),
+    smoothed by a critically damped command filter of bandwidth ``filter_rad_s`` that gives the
+    inner loop the desired angles' first and second derivatives."""
+
+    kp: Any = 4.0  # 1/s^2, [x, y] or one number
+    kv: Any = 4.0  # 1/s
+    ki: Any = 1.5  # 1/s^3 (s^3 + kv s^2 + kp s + ki: poles -2.74, -0.63 +- 0.39i)
+    filter_rad_s: float = 8.0
+    max_tilt_deg: float = 30.0
+
+    def __post_init__(self):
+        for name in ("kp", "kv", "ki"):
+            v = getattr(self, name)
+            vals = list(v) if isinstance(v, list | tuple) else [v, v]
+            if len(vals) != 2:
+                raise ConfigError(f"outer.{name}", v, "must be a number or a list [x, y]")
+            vals = [check_finite(f"outer.{name}", x) for x in vals]
+            if any(x < 0 for x in vals):
+                raise ConfigError(f"outer.{name}", v, "must be >= 0")
+            object.__setattr__(self, name, tuple(vals))
+        object.__setattr__(self, "filter_rad_s",
+                           check_positive("outer.filter_rad_s", self.filter_rad_s))
+        tilt = check_finite("outer.max_tilt_deg", self.max_tilt_deg)
+        if not 0 < tilt < 90:
+            raise ConfigError("outer.max_tilt_deg", self.max_tilt_deg, "must lie in (0, 90)")
+        object.__setattr__(self, "max_tilt_deg", tilt)
+
+
 @dataclass(frozen=True)
 class Gains:
     """Diagonals of Lambda, Gamma1, K_D (> 0) and Gamma2 (>= 0; 0 disables D_hat, eq. 24)."""
@@ -313,13 +469,93 @@ class Estimates:
 
 @dataclass(frozen=True)
 class Plant:
-    """True-parameter schedule: from schedule_times_s[j] on, a = schedule_factors[j] * a(0)."""
+    """The plant (docs/plant.md).
+
+    ``dynamics``: ``"paper"`` (eq. 6, the default) or ``"rigid-body"`` (Newton-Euler with a
+    quaternion and body rates, :mod:`adaptquad.kernels.rigid`); the effects below need the
+    rigid body. ``tau_m_s``: first-order rotor lag (0: none); ``drag_linear_N_s_m``: linear drag
+    along the body axes [x, y, z]; ``drag_rotor_N_s2_m``: rotor-induced drag (force in the rotor
+    plane per m/s of air speed and per rad/s of summed rotor speed); ``wind_m_s``: a constant
+    wind (world frame), acting through the drag.
+    True-parameter schedule: from schedule_times_s[j] on, a = schedule_factors[j] * a(0).
+    """
 
     schedule_times_s: tuple = ()
     schedule_factors: tuple = ()
+    dynamics: str = "paper"
+    tau_m_s: float = 0.0
+    drag_linear_N_s_m: tuple = (0.0, 0.0, 0.0)
+    drag_rotor_N_s2_m: float = 0.0
+    wind_m_s: tuple = (0.0, 0.0, 0.0)
+    turbulence_sigma_m_s: tuple = (0.0, 0.0, 0.0)
+    turbulence_length_m: tuple = (36.6, 36.6, 5.0)
+    turbulence_airspeed_m_s: float = 0.0
+    turbulence_seed: int = 0
+
+    @property
+    def airspeed(self) -> float:
+        """The airspeed V of the turbulence's frozen field (``turbulence_airspeed_m_s``, or the
+        mean wind's speed when that is 0)."""
+        return self.turbulence_airspeed_m_s or math.sqrt(sum(w * w for w in self.wind_m_s))
+
+    @property
+    def effects(self) -> list[str]:
+        """The fields of the rigid body's effects that are on."""
+        on = []
+        if self.tau_m_s > 0:
+            on.append("tau_m_s")
+        if any(self.drag_linear_N_s_m):
+            on.append("drag_linear_N_s_m")
+        if self.drag_rotor_N_s2_m > 0:
+            on.append("drag_rotor_N_s2_m")
+        if any(self.wind_m_s):
+            on.append("wind_m_s")
+        if any(self.turbulence_sigma_m_s):
+            on.append("turbulence_sigma_m_s")
+        return on
 
     def __post_init__(self):
         from .kernels.layout import MAX_SCHEDULE
+
+        _choice("plant.dynamics", self.dynamics, ("paper", "rigid-body"))
+        tau = check_finite("plant.tau_m_s", self.tau_m_s)
+        if not 0.0 <= tau <= 10.0:
+            raise ConfigError("plant.tau_m_s", self.tau_m_s, "must lie in [0, 10] s (0: no lag)")
+        object.__setattr__(self, "tau_m_s", tau)
+        for name in ("drag_linear_N_s_m", "wind_m_s", "turbulence_sigma_m_s",
+                     "turbulence_length_m"):
+            v = getattr(self, name)
+            if not isinstance(v, list | tuple) or len(v) != 3:
+                raise ConfigError(f"plant.{name}", v, "must be a list of 3 numbers [x, y, z]")
+            object.__setattr__(self, name, tuple(check_finite(f"plant.{name}", x) for x in v))
+        if any(k < 0 for k in self.drag_linear_N_s_m):
+            raise ConfigError("plant.drag_linear_N_s_m", list(self.drag_linear_N_s_m),
+                              "must be >= 0")
+        kr = check_finite("plant.drag_rotor_N_s2_m", self.drag_rotor_N_s2_m)
+        if kr < 0:
+            raise ConfigError("plant.drag_rotor_N_s2_m", kr, "must be >= 0")
+        object.__setattr__(self, "drag_rotor_N_s2_m", kr)
+        if any(x < 0 for x in self.turbulence_sigma_m_s):
+            raise ConfigError("plant.turbulence_sigma_m_s", list(self.turbulence_sigma_m_s),
+                              "must be >= 0 (m/s, the gusts' standard deviations x, y, z)")
+        if any(x <= 0 for x in self.turbulence_length_m):
+            raise ConfigError("plant.turbulence_length_m", list(self.turbulence_length_m),
+                              "must be > 0 (m, the Dryden scale lengths x, y, z)")
+        va = check_finite("plant.turbulence_airspeed_m_s", self.turbulence_airspeed_m_s)
+        if va < 0:
+            raise ConfigError("plant.turbulence_airspeed_m_s", va, "must be >= 0 (0: the wind's)")
+        object.__setattr__(self, "turbulence_airspeed_m_s", va)
+        seed = self.turbulence_seed
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError("plant.turbulence_seed", seed, "must be an integer >= 0")
+        if any(self.turbulence_sigma_m_s) and self.airspeed <= 0:
+            raise ConfigError("plant.turbulence_airspeed_m_s", va,
+                              "turbulence needs an airspeed > 0: set it, or a wind_m_s")
+        if self.dynamics == "paper" and self.effects:
+            f = self.effects[0]
+            raise ConfigError(f"plant.{f}", getattr(self, f),
+                              'needs plant.dynamics = "rigid-body" (eq. 6 has no rotor lag, '
+                              "drag or wind)")
 
         times = self.schedule_times_s
         facs = self.schedule_factors
@@ -490,7 +726,7 @@ class Adaptation:
         object.__setattr__(self, "projection_hi", hi)
 
 
-CONTROLLER_KINDS = ("adaptive", "pid", "lqr", "smc")
+CONTROLLER_KINDS = ("adaptive", "pid", "lqr", "smc", "openloop")
 PID_ANTIWINDUP = ("freeze", "none")
 
 
@@ -498,7 +734,8 @@ PID_ANTIWINDUP = ("freeze", "none")
 class Controller:
     """Which control law flies (docs/controllers.md): the paper's adaptive controller
     (``[gains]``, ``[adaptation]``) or a baseline with its own section ``[pid]``, ``[lqr]``,
-    ``[smc]``. The baselines use the nominal model a_n = the initial estimates."""
+    ``[smc]``, or ``"openloop"``: the rotor-speed program of ``[openloop]``, no feedback. The
+    baselines use the nominal model a_n = the initial estimates."""
 
     kind: str = "adaptive"
 
@@ -554,6 +791,21 @@ class LQRWeights:
     def as_dict(self) -> dict:
         """Tunable weight name -> list of 4."""
         return {n: list(getattr(self, n)) for n in ("q_pos", "q_vel", "r")}
+
+
+@dataclass(frozen=True)
+class OpenLoop:
+    """Rotor-speed program of ``controller.kind = "openloop"``: rotor i is commanded
+    base_i + amplitude_i sin(omega_i t + phase_i) [rad/s] (rotors in eq. 5's order)."""
+
+    base_rad_s: tuple = (0.0,) * 4
+    amplitude_rad_s: tuple = (0.0,) * 4
+    omega_rad_s: tuple = (0.0,) * 4
+    phase_rad: tuple = (0.0,) * 4
+
+    def __post_init__(self):
+        for name in ("base_rad_s", "amplitude_rad_s", "omega_rad_s", "phase_rad"):
+            object.__setattr__(self, name, _vec4(f"openloop.{name}", getattr(self, name)))
 
 
 @dataclass(frozen=True)
@@ -831,6 +1083,8 @@ class Scenario:
     simulation: Simulation = field(default_factory=Simulation)
     initial: Initial = field(default_factory=Initial)
     reference: Reference = field(default_factory=Reference)
+    trajectory: Trajectory = field(default_factory=Trajectory)
+    outer: Outer = field(default_factory=Outer)
     gains: Gains = field(default_factory=Gains)
     estimates: Estimates = field(default_factory=Estimates)
     plant: Plant = field(default_factory=Plant)
@@ -842,6 +1096,7 @@ class Scenario:
     pid: PIDGains = field(default_factory=PIDGains)
     lqr: LQRWeights = field(default_factory=LQRWeights)
     smc: SMCGains = field(default_factory=SMCGains)
+    openloop: OpenLoop = field(default_factory=OpenLoop)
     cost: Cost = field(default_factory=Cost)
     limits: Limits = field(default_factory=Limits)
     tuning: Tuning = field(default_factory=Tuning)
@@ -978,6 +1233,8 @@ _SECTIONS = {
     "simulation": Simulation,
     "initial": Initial,
     "reference": Reference,
+    "trajectory": Trajectory,
+    "outer": Outer,
     "gains": Gains,
     "estimates": Estimates,
     "plant": Plant,
@@ -989,6 +1246,7 @@ _SECTIONS = {
     "pid": PIDGains,
     "lqr": LQRWeights,
     "smc": SMCGains,
+    "openloop": OpenLoop,
     "cost": Cost,
     "limits": Limits,
     "tuning": Tuning,

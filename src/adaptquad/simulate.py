@@ -15,8 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import expm
 
-from .kernels import controllers, kernel
+from .kernels import controllers, driver_key, kernel
 from .kernels import names as K
+from .kernels import rigid as KR
+from .kernels import tracking as KT
 from .kernels.controllers import adaptive as KA
 from .kernels.observer import MODELS
 from .scenario import ANTIWINDUP, OUTPUTS, PARAMS, Scenario
@@ -28,6 +30,13 @@ def kind_of(sc: Scenario) -> str:
     """The scenario's controller kind (``[controller] kind``; "adaptive" by default)."""
     ctrl = getattr(sc, "controller", None)
     return "adaptive" if ctrl is None else ctrl.kind
+
+
+def driver_of(sc: Scenario) -> str:
+    """The :func:`adaptquad.kernels.kernel` key of the scenario: its controller flying its
+    plant (``[plant] dynamics``) on its reference (``[trajectory]``: 3-D position tracking)."""
+    return driver_key(kind_of(sc), sc.plant.dynamics,
+                      "position" if sc.trajectory.enabled else "outputs")
 
 
 def controller_of(sc: Scenario):
@@ -113,7 +122,86 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_B_PLANT], P[K.P_D_PLANT], P[K.P_JR_PLANT] = v.b, v.d, v.Jr
     P[K.P_PLANT_ALLOC] = 0.0
     P[K.P_PRIORITY] = 1.0 if sc.rotors.priority == "attitude" else 0.0
+    pl = sc.plant  # the rigid body's effects (read only by its driver)
+    P[KR.P_TAU_M] = pl.tau_m_s
+    P[KR.P_DRAG_LIN:KR.P_DRAG_LIN + 3] = pl.drag_linear_N_s_m
+    P[KR.P_DRAG_ROTOR] = pl.drag_rotor_N_s2_m
+    P[KR.P_WIND:KR.P_WIND + 3] = pl.wind_m_s
+    _fill_turbulence(P, sc, dt)
+    _fill_trajectory(P, sc)
     return P
+
+
+def dryden_psd(omega, sigma: float, length: float, airspeed: float, axis: str) -> np.ndarray:
+    """Dryden power spectral density [(m/s)^2 / (rad/s)] of a gust component at temporal
+    frequency omega [rad/s] (MIL-F-8785C, with Taylor's frozen field at ``airspeed``):
+    longitudinal (``axis = "u"``) sigma^2 2L/(pi V) / (1 + (L w / V)^2); lateral or vertical
+    (``"v"``, ``"w"``) sigma^2 L/(pi V) (1 + 3 (L w / V)^2) / (1 + (L w / V)^2)^2. One-sided:
+    its integral over [0, inf) is sigma^2."""
+    x = (length * np.asarray(omega, dtype=float) / airspeed) ** 2
+    if axis == "u":
+        return sigma ** 2 * 2 * length / (math.pi * airspeed) / (1 + x)
+    return sigma ** 2 * length / (math.pi * airspeed) * (1 + 3 * x) / (1 + x) ** 2
+
+
+def dryden_sines(sigma, length, airspeed: float, seed: int, n: int = KR.N_GUST,
+                 decades: tuple[float, float] = (-1.5, 1.5)):
+    """The turbulence as sums of sines, per world axis (x: longitudinal u, y: v, z: w):
+    ``(amplitude, omega, phase)``, each (3, n). The frequencies are the geometric centres of n
+    bins spaced evenly in log over ``decades`` around each axis's break frequency V / L, and
+    amplitude_k = sqrt(2 PSD(omega_k) d_omega_k), so the sum's variance, sum A_k^2 / 2, is the
+    midpoint rule of the spectrum's integral over the band: 0.991 sigma^2 on each axis with the
+    defaults (tests/test_rigid.py). The phases are uniform, drawn from ``seed``."""
+    rng = np.random.default_rng(seed)
+    amp, om, ph = np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n))
+    for a, axis in enumerate("uvw"):
+        wb = airspeed / length[a]
+        edges = wb * 10.0 ** np.linspace(decades[0], decades[1], n + 1)
+        om[a] = np.sqrt(edges[:-1] * edges[1:])
+        amp[a] = np.sqrt(2 * dryden_psd(om[a], sigma[a], length[a], airspeed, axis)
+                         * np.diff(edges))
+        ph[a] = rng.uniform(0.0, 2 * math.pi, n)
+    return amp, om, ph
+
+
+def _fill_turbulence(P: np.ndarray, sc: Scenario, dt: float) -> None:
+    """The rigid body's turbulence columns (read only by its drivers)."""
+    pl = sc.plant
+    on = any(pl.turbulence_sigma_m_s)
+    P[KR.P_GUST_ON] = 1.0 if on else 0.0
+    if not on:
+        return
+    amp, om, ph = dryden_sines(pl.turbulence_sigma_m_s, pl.turbulence_length_m, pl.airspeed,
+                               pl.turbulence_seed)
+    n = 3 * KR.N_GUST
+    P[KR.P_GUST_AMP:KR.P_GUST_AMP + n] = amp.ravel()
+    P[KR.P_GUST_CD:KR.P_GUST_CD + n] = np.cos(om * dt).ravel()
+    P[KR.P_GUST_SD:KR.P_GUST_SD + n] = np.sin(om * dt).ravel()
+    P[KR.P_GUST_S0:KR.P_GUST_S0 + n] = np.sin(ph).ravel()
+    P[KR.P_GUST_C0:KR.P_GUST_C0 + n] = np.cos(ph).ravel()
+
+
+def _fill_trajectory(P: np.ndarray, sc: Scenario) -> None:
+    """The 3-D tracking's parameter columns (read only by its drivers)."""
+    tr, ou = sc.trajectory, sc.outer
+    off, amp, om, ph = tr.sines()
+    P[KT.P_OFF:KT.P_OFF + 3] = off
+    P[KT.P_AMP:KT.P_AMP + 6] = amp
+    P[KT.P_OMEGA:KT.P_OMEGA + 6] = om
+    P[KT.P_PHASE:KT.P_PHASE + 6] = ph
+    segs = tr.segments()
+    P[KT.P_NSEG] = len(segs)
+    P[KT.P_SEG_T:KT.P_SEG_T + KT.MAX_SEGMENTS] = 1.0
+    for j, (t0, T, p0, dp) in enumerate(segs):
+        P[KT.P_SEG_T0 + j], P[KT.P_SEG_T + j] = t0, T
+        P[KT.P_SEG_P0 + 3 * j:KT.P_SEG_P0 + 3 * j + 3] = p0
+        P[KT.P_SEG_DP + 3 * j:KT.P_SEG_DP + 3 * j + 3] = dp
+    P[KT.P_YAW] = math.radians(tr.yaw_deg)
+    P[KT.P_KP:KT.P_KP + 2] = ou.kp
+    P[KT.P_KV:KT.P_KV + 2] = ou.kv
+    P[KT.P_KI:KT.P_KI + 2] = ou.ki
+    P[KT.P_WF] = ou.filter_rad_s
+    P[KT.P_MAXTILT] = math.radians(ou.max_tilt_deg)
 
 
 def _is_block(A: np.ndarray, C: np.ndarray, Lv: np.ndarray) -> bool:
@@ -269,6 +357,7 @@ class SimResult:
     summary: Summary = field(repr=False, default=None)
     control_period_s: float = 1e-3
     controller_states: np.ndarray | None = None  # (n, n_c) the controller's continuous states
+    position_reference: np.ndarray | None = None  # (n, 3) p_d of a [trajectory] (else None)
     controller_record: dict = field(default_factory=dict)  # its own named record arrays
 
     @property
@@ -304,6 +393,7 @@ class SimResult:
 
 def _run(P: np.ndarray, sim_dt: float, ratio: int, n_steps: int, n_rec: int,
          record_every: int, kind: str = "adaptive"):
+    """Fly the rows of P on driver ``kind`` (a :func:`driver_of` key)."""
     P = np.ascontiguousarray(np.atleast_2d(P), dtype=np.float64)
     kern = kernel(kind)
     S, R = kern.empty_outputs(P.shape[0], n_rec)
@@ -365,7 +455,7 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
             set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float),
                       kind=kind_of(sc))
     ctrl = controller_of(sc)
-    S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every, kind_of(sc))
+    S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every, driver_of(sc))
     r = R[0]
     n = int(np.sum(np.isfinite(r[:, K.R_T])))
     r = r[:n]
@@ -390,6 +480,7 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
         disturbance_estimate=ch(K.R_DHAT).copy(),
         true_params=ch(K.R_A_TRUE).copy(),
         controller_states=y[:, K.N_Y_COMMON:].copy(),
+        position_reference=(ch(KT.R_POS_REF, 3).copy() if sc.trajectory.enabled else None),
         **ctrl.results(y, r, P),
         saturated=r[:, K.R_SAT] > 0.5,
         summary=Summary(S),
@@ -408,7 +499,7 @@ def simulate_batch(P: np.ndarray, sc: Scenario, dt: float | None = None,
     tc = sim.control_period_s if control_period is None else control_period
     ratio = int(round(tc / dt))
     n_steps = int(round(sim.duration_s / dt))
-    S, _ = _run(P, dt, ratio, n_steps, 0, 1, kind_of(sc))
+    S, _ = _run(P, dt, ratio, n_steps, 0, 1, driver_of(sc))
     return Summary(S)
 
 

@@ -1,13 +1,15 @@
 """The compiled closed loop, as parts (one module each, declaring its own fields in ``layout``):
 
 - :mod:`.plant`: the model (eq. 6), rotor allocation (eq. 5) and limits;
+- :mod:`.rigid`: a plant variant, the Newton-Euler rigid body with rotor lag, drag and wind;
+- :mod:`.tracking`: a reference variant, 3-D position tracking by an outer loop;
 - :mod:`.reference`: desired outputs and their derivatives;
 - :mod:`.disturbance`: the exosystem (eqs. 43-44);
 - :mod:`.observer`: the disturbance observer (eqs. 45-49) and composite control (eq. 54);
 - :mod:`.index`: the performance index (eqs. 26-31) and the divergence checks;
 - :mod:`.controllers`: one module per controller (the paper's adaptive one: eqs. 9-25);
 - :mod:`.driver`: RK4, zero-order hold and the lanes over flights, written once; one compiled
-  copy per controller (:func:`kernel`).
+  copy per controller and plant variant (:func:`kernel`).
 """
 
 from __future__ import annotations
@@ -34,20 +36,32 @@ from . import observer  # isort: split
 
 from . import index  # isort: split
 
+from . import rigid  # isort: split
+
+from . import tracking  # isort: split
+
 from . import controllers
 
 layout.seal()
 _BUILTIN = tuple(controllers.names())  # registered on import (so in every worker process too)
 
 _HERE = Path(__file__).resolve().parent
+# the parts every driver is compiled from; a variant's module counts only in its own drivers
 _PARTS = ("__init__", "layout", "plant", "reference", "disturbance", "observer", "index",
           "driver", "controllers/defaults")
 _MARK = "import adaptquad.kernels.controllers.adaptive as C  # @controller"
-_KEEP = 8  # generated drivers kept per controller (older ones are removed)
+# variants: [plant] dynamics -> the plant module the driver flies (eq. 6 is "paper"), and
+# whether the reference is the outputs' (the paper's) or a 3-D position trajectory's
+PLANTS = {"paper": "plant", "rigid-body": "rigid"}
+REFERENCES = {"outputs": "reference", "position": "tracking"}
+_VARIANT_MARKS = {"plant": "import adaptquad.kernels.plant as plant  # @plant",
+                  "reference": "import adaptquad.kernels.reference as reference  # @reference"}
+_KEEP = 8  # generated drivers kept per controller and variant (older ones are removed)
 _loaded: dict[str, types.ModuleType] = {}
 # the sources as this process loaded them (hashed now, not when a driver is first asked for: a
 # file edited or upgraded later must not key a driver compiled from the modules in memory)
 _PART_HASH = hashlib.sha256(b"".join((_HERE / f"{n}.py").read_bytes() for n in _PARTS))
+_VARIANT_SRC = {m: (_HERE / f"{m}.py").read_bytes() for m in ("rigid", "tracking")}
 _TEMPLATE = (_HERE / "driver.py").read_text(encoding="utf-8")
 _CTRL_HASH: dict[str, bytes] = {}
 
@@ -71,8 +85,30 @@ def cache_dir() -> Path:
         return Path(tempfile.gettempdir()) / f"adaptquad-kernels-{os.getuid()}"
 
 
-def _source(kind: str) -> tuple[str, str]:
-    """(module name, source) of the driver of controller ``kind``."""
+def driver_key(kind: str, dynamics: str = "paper", reference: str = "outputs") -> str:
+    """The :func:`kernel` key of controller ``kind`` flying plant variant ``dynamics``
+    (:data:`PLANTS`) on reference variant ``reference`` (:data:`REFERENCES`): ``"adaptive"``,
+    ``"adaptive+rigid-body"``, ``"adaptive+rigid-body+position"``..."""
+    if dynamics not in PLANTS:
+        raise ValueError(f"unknown plant dynamics {dynamics!r}; known: {', '.join(PLANTS)}")
+    if reference not in REFERENCES:
+        raise ValueError(f"unknown reference {reference!r}; known: {', '.join(REFERENCES)}")
+    return "+".join([kind] + [v for v in (dynamics, reference) if v not in ("paper", "outputs")])
+
+
+def _split(key: str) -> tuple[str, str, str]:
+    """(controller, plant variant, reference variant) of a driver key."""
+    kind, *rest = key.split("+")
+    dynamics = next((v for v in rest if v in PLANTS), "paper")
+    ref = next((v for v in rest if v in REFERENCES), "outputs")
+    if driver_key(kind, dynamics, ref) != key:
+        raise ValueError(f"bad driver key {key!r}; e.g. {driver_key('adaptive', 'rigid-body')!r}")
+    return kind, dynamics, ref
+
+
+def _source(key: str) -> tuple[str, str]:
+    """(module name, source) of the driver of ``key`` (:func:`driver_key`)."""
+    kind, dynamics, ref = _split(key)
     ctrl = controllers.module(kind)
     if ctrl.__name__ not in _CTRL_HASH:  # first use in this process, just after its import
         _CTRL_HASH[ctrl.__name__] = Path(ctrl.__file__).read_bytes()
@@ -80,14 +116,31 @@ def _source(kind: str) -> tuple[str, str]:
     h.update(_CTRL_HASH[ctrl.__name__])
     h.update(ctrl.__name__.encode())
     h.update(repr(layout.fingerprint(ctrl.LAYOUT)).encode())  # the offsets compiled in
-    digest = h.hexdigest()[:16]
     template = _TEMPLATE
     if _MARK not in template:
         raise RuntimeError("driver.py lost its controller import mark")
-    text = _specialise(template.replace(_MARK, f"import {ctrl.__name__} as C"))
+    template = template.replace(_MARK, f"import {ctrl.__name__} as C")
+    for part, mod in (("plant", PLANTS[dynamics]), ("reference", REFERENCES[ref])):
+        mark = _VARIANT_MARKS[part]
+        if mark not in template:
+            raise RuntimeError(f"driver.py lost its {part} import mark")
+        if mod != part:
+            h.update(mod.encode() + _VARIANT_SRC[mod])
+            template = template.replace(mark, f"import adaptquad.kernels.{mod} as {part}")
+    digest = h.hexdigest()[:16]
+    text = _specialise(template)
     header = (f"# Generated by adaptquad.kernels from driver.py for controller {kind!r} "
-              f"({ctrl.__name__}); sources {digest}. Do not edit.\n")
-    return f"adaptquad_driver_{kind}_{digest}", header + text
+              f"({ctrl.__name__}), plant {dynamics!r}, reference {ref!r}; sources {digest}. "
+              "Do not edit.\n")
+    return f"adaptquad_driver_{_stem(key)}_{digest}", header + text
+
+
+def _stem(key: str) -> str:
+    """The file-name stem of a driver key: the controller, then its variants' modules
+    ("adaptive", "adaptive_rigid", "adaptive_rigid_tracking")."""
+    kind, dynamics, ref = _split(key)
+    mods = [m for m in (PLANTS[dynamics], REFERENCES[ref]) if m not in ("plant", "reference")]
+    return "_".join([kind, *mods])
 
 
 _SPEC = re.compile(r"^# @specialise: (.+)\n@njit\(\*\*_JIT\)\ndef (\w+)\((.*)\):\n", re.M)
@@ -121,7 +174,8 @@ def _specialise(text: str) -> str:
 
 
 def kernel(kind: str = "adaptive") -> types.ModuleType:
-    """The compiled driver of controller ``kind``: a module with ``fly_batch``,
+    """The compiled driver of controller ``kind`` (with ``+dynamics`` for a plant variant, e.g.
+    ``"adaptive+rigid-body"``: :func:`driver_key`): a module with ``fly_batch``,
     ``empty_outputs``, ``derivative`` and the layout sizes ``N_P``, ``N_Y``, ``N_S``, ``N_R``.
 
     The first call in a process writes the driver's source into :func:`cache_dir` (once per
@@ -139,13 +193,13 @@ def kernel(kind: str = "adaptive") -> types.ModuleType:
         tmp = d / f".{name}.{os.getpid()}.tmp"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
-        _prune(d, kind, keep=path)
+        _prune(d, _stem(kind), keep=path)
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
-    mod.KIND = kind
-    mod.CONTROLLER = controllers.module(kind)
+    mod.KIND, mod.DYNAMICS, mod.REFERENCE = _split(kind)
+    mod.CONTROLLER = controllers.module(mod.KIND)
     _loaded[kind] = mod
     return mod
 
@@ -163,7 +217,8 @@ def warm(kind: str = "adaptive") -> float:
 
 
 def compile_drivers(kinds=None, workers: int | None = None, log=None) -> dict[str, float]:
-    """Compile the drivers of controllers ``kinds`` (default: all registered) side by side in
+    """Compile the drivers ``kinds`` (:func:`kernel` keys; default: every registered controller
+    with the paper's plant) side by side in
     ``workers`` processes (default: one per core, at most one per driver), so that a first run
     with an empty cache waits for the slowest compilation rather than their sum. Each process
     leaves its driver in the on-disk cache; this process then loads them (:func:`warm`).
@@ -172,7 +227,7 @@ def compile_drivers(kinds=None, workers: int | None = None, log=None) -> dict[st
     from ..parallel import ProcessExecutor
 
     kinds = list(controllers.names() if kinds is None else kinds)
-    todo = [k for k in kinds if k not in _loaded and k in _BUILTIN]
+    todo = [k for k in kinds if k not in _loaded and _split(k)[0] in _BUILTIN]
     n = min(len(todo), workers or os.cpu_count() or 1)
     took: dict[str, float] = {}
     if n > 1:
@@ -187,9 +242,10 @@ def compile_drivers(kinds=None, workers: int | None = None, log=None) -> dict[st
     return took
 
 
-def _prune(d: Path, kind: str, keep: Path) -> None:
-    """Remove all but the newest generated drivers of ``kind`` and their numba cache files."""
-    old = sorted((p for p in d.glob(f"adaptquad_driver_{kind}_*.py") if p != keep),
+def _prune(d: Path, stem: str, keep: Path) -> None:
+    """Remove all but the newest generated drivers of ``stem`` and their numba cache files."""
+    old = sorted((p for p in d.glob(f"adaptquad_driver_{stem}_" + "[0-9a-f]" * 16 + ".py")
+                  if p != keep),
                  key=lambda p: p.stat().st_mtime, reverse=True)[_KEEP - 1:]
     for p in old:
         for f in [p, *(d / "__pycache__").glob(f"{p.stem}.*")]:
@@ -199,5 +255,6 @@ def _prune(d: Path, kind: str, keep: Path) -> None:
                 pass
 
 
-__all__ = ["kernel", "warm", "compile_drivers", "cache_dir", "layout", "plant", "reference",
-           "disturbance", "observer", "index", "controllers"]
+__all__ = ["kernel", "warm", "compile_drivers", "cache_dir", "driver_key", "PLANTS",
+           "REFERENCES", "layout", "plant", "rigid", "reference", "tracking", "disturbance",
+           "observer", "index", "controllers"]

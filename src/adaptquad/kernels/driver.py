@@ -40,7 +40,9 @@ from numba import njit, prange
 from numba.extending import register_jitable
 
 import adaptquad.kernels.controllers.adaptive as C  # @controller
-from adaptquad.kernels import disturbance, index, observer, plant, reference
+import adaptquad.kernels.plant as plant  # @plant
+import adaptquad.kernels.reference as reference  # @reference
+from adaptquad.kernels import disturbance, index, observer
 from adaptquad.kernels.layout import (
     ACC,
     DY,
@@ -64,6 +66,12 @@ N_R = C.N_R
 N_ROWS = C.N_ROWS
 S_Y = C.LAYOUT.S_Y
 R_Y = C.LAYOUT.R_Y
+# the variants' own states (the plant's from plant.EXT0, the reference's from reference.EXT0;
+# none for eq. 6 and the paper's reference): rows EXT0 .. EXT1 - 1, integrated like the others
+_EXT = [(m.EXT0, m.EXT0 + m.N_EXT) for m in (plant, reference) if m.N_EXT > 0]
+EXT0 = min([a for a, _ in _EXT], default=0)
+EXT1 = max([b for _, b in _EXT], default=0)
+N_EXT = EXT1 - EXT0
 
 _JIT = {"cache": True, "fastmath": False, "error_model": "numpy"}
 # helpers called with constant arguments: overloads, compiled once per argument type (a
@@ -79,10 +87,13 @@ _INL = {**_JIT, "inline": "always"}
 def _reset(B, ln):
     """Initial state of every part (also the reset of a finished lane)."""
     plant.reset(B, ln)
+    reference.reset(B, ln)
     C.reset(B, ln)
     observer.reset(B, ln)
     disturbance.init(B, ln)
     for i in range(N_Y):
+        put(B, YT + i, ln, get(B, Y + i, ln))
+    for i in range(EXT0, EXT1):
         put(B, YT + i, ln, get(B, Y + i, ln))
     index.clear_status(B, ln)
 
@@ -90,11 +101,14 @@ def _reset(B, ln):
 @njit(**_JIT)
 def _init_lane(B, ln):
     plant.init(B, ln)
+    reference.init(B, ln)
     C.init(B, ln)
     observer.init(B, ln)
     disturbance.init(B, ln)
     index.init(B, ln)
     for i in range(N_Y):
+        put(B, YT + i, ln, get(B, Y + i, ln))
+    for i in range(EXT0, EXT1):
         put(B, YT + i, ln, get(B, Y + i, ln))
 
 
@@ -128,6 +142,7 @@ def _deriv_lanes(B, dense, m1_used):
         d0, d1, d2, d3 = disturbance.current(B, ln)
         plant.deriv(B, ln, d0, d1, d2, d3)
         qd, qd1, qd2 = reference.desired(B, ln)
+        reference.deriv(B, ln)
         C.deriv(B, ln, qd, qd1, qd2)
         observer.deriv(B, ln, C.estimate(B, ln, YT), dense, m1_used)
 
@@ -137,6 +152,7 @@ def _deriv_lanes(B, dense, m1_used):
 def _ctrl_lanes(B, t, tc, dense):
     """A control sample of every lane: command, composite control, rotors, index terms."""
     for ln in range(_lanes(B)):
+        reference.sample(B, ln)
         qd, qd1, qd2 = reference.desired(B, ln)
         v = C.command(B, ln, qd, qd1, qd2)
         dh = observer.estimate(B, ln, dense)
@@ -162,20 +178,28 @@ def _stage_d(B, which):
 
 
 @register_jitable(**_CONST)
-def _stage_lanes(B, h, first):
-    """After a stage: acc (+)= c k; yt = y + h k."""
+def _stage_rows(B, h, first, lo, hi):
+    """After a stage, rows lo..hi-1: acc (+)= c k; yt = y + h k."""
     if first:
-        for i in range(N_Y):
+        for i in range(lo, hi):
             for ln in range(_lanes(B)):
                 kk = get(B, DY + i, ln)
                 put(B, ACC + i, ln, kk)
                 put(B, YT + i, ln, get(B, Y + i, ln) + h * kk)
     else:
-        for i in range(N_Y):
+        for i in range(lo, hi):
             for ln in range(_lanes(B)):
                 kk = get(B, DY + i, ln)
                 put(B, ACC + i, ln, get(B, ACC + i, ln) + 2.0 * kk)
                 put(B, YT + i, ln, get(B, Y + i, ln) + h * kk)
+
+
+@register_jitable(**_CONST)
+def _stage_lanes(B, h, first):
+    """After a stage: acc (+)= c k; yt = y + h k."""
+    _stage_rows(B, h, first, 0, N_Y)
+    if N_EXT > 0:
+        _stage_rows(B, h, first, EXT0, EXT1)
 
 
 # @specialise: dense
@@ -185,6 +209,13 @@ def _combine_lanes(B, h6, dense):
     for i in range(N_Y):
         for ln in range(_lanes(B)):
             put(B, Y + i, ln, get(B, Y + i, ln) + h6 * (get(B, ACC + i, ln) + get(B, DY + i, ln)))
+    if N_EXT > 0:
+        for i in range(EXT0, EXT1):
+            for ln in range(_lanes(B)):
+                put(B, Y + i, ln,
+                    get(B, Y + i, ln) + h6 * (get(B, ACC + i, ln) + get(B, DY + i, ln)))
+        for ln in range(_lanes(B)):
+            plant.after_step(B, ln)  # (e.g. the rigid body's Euler rows of its quaternion)
     for ln in range(_lanes(B)):
         C.after_step(B, ln)
     for ln in range(_lanes(B)):
@@ -192,6 +223,9 @@ def _combine_lanes(B, h6, dense):
     for ln in range(_lanes(B)):
         index.status(B, ln, C.status(B, ln), N_Y)
     for i in range(N_Y):
+        for ln in range(_lanes(B)):
+            put(B, YT + i, ln, get(B, Y + i, ln))
+    for i in range(EXT0, EXT1):
         for ln in range(_lanes(B)):
             put(B, YT + i, ln, get(B, Y + i, ln))
 
@@ -243,8 +277,7 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense):
             m1_used = m1_used or (par(B, observer.P_OBS_ON, ln) != 0.0
                                   and par(B, observer.P_OBS_MODEL, ln)
                                   == observer.MODEL_ESTIMATE)
-            for i in range(4):
-                any_ref = any_ref or par(B, reference.P_REF_AMP + i, ln) != 0.0
+            any_ref = any_ref or reference.active(B, ln)
     tc = dt * ratio
     t_final = dt * n_steps
     n_rec_cap = R.shape[1]

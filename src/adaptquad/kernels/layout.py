@@ -20,10 +20,12 @@ Flights run in blocks of ``W`` lanes, one flat float64 buffer ``B[row * W + lane
 
 ``Y`` is the RK4 state, ``YT`` a stage's input, ``DY`` a stage's derivative and ``ACC`` the sum
 k1 + 2 k2 + 2 k3, each ``MAX_Y`` rows: the plant's 12 states and the observer's 8 first (the same
-rows for every controller), then the controller's. The parameters come last because their number
-depends on the controller; everything before them has the same row for every controller. The
-rows of the controller scratch and of P are known once the common parts are declared (``seal``);
-only the accessors below (numba intrinsics) read them, at compile time.
+rows for every controller), then the controller's, then (from ``EXT0``) the states a plant
+variant adds to the paper's 12 (the rigid body's quaternion, body rates and rotor speeds). The
+parameters come last because their number depends on the controller; everything before them has
+the same row for every controller. The rows of the controller scratch and of P are known once the
+common parts are declared (``seal``); only the accessors below (numba intrinsics) read them, at
+compile time.
 Summary rows and record rows end with the whole state ``Y`` (then the controller's own columns).
 
 A controller declares its fields with :func:`controller_layout`; see
@@ -43,6 +45,11 @@ W = 8  # lanes per block (one zmm of float64; 4 and 16 measured slower)
 MAX_SCHEDULE = 8  # parameter steps per flight (Sim 1 uses 3)
 MAX_CTRL_STATES = 16  # continuous states a controller may declare
 MAX_CTRL_SCRATCH = 16  # scratch rows a controller may declare
+# states of the variants beyond the paper's: a plant variant's (the rigid body's), then a
+# reference variant's (the position tracking's command filter)
+MAX_EXT_PLANT = 12
+MAX_EXT_REFERENCE = 6
+MAX_EXT_STATES = MAX_EXT_PLANT + MAX_EXT_REFERENCE
 
 
 @dataclass(frozen=True)
@@ -111,7 +118,10 @@ class _Region:
         return f
 
 
-MAX_Y = 20 + MAX_CTRL_STATES  # plant (12) + observer (8) + a controller's
+# plant (12) + observer (8) + a controller's, then a plant variant's own states (rows from
+# EXT0; only the driver of that variant integrates them)
+EXT0 = 20 + MAX_CTRL_STATES
+MAX_Y = EXT0 + MAX_EXT_STATES
 Y = 0
 YT = MAX_Y
 DY = 2 * MAX_Y
@@ -123,6 +133,7 @@ _SCRATCH = _Region("common scratch", 4 * MAX_Y)
 _STATES = _Region("common states")
 _SUMMARY = _Region("common summary")
 _RECORD = _Region("common record")
+_EXT = _Region("plant variants' states", EXT0)
 
 
 R_T = _RECORD.claim("time", [("t", 1, "s", "time of the control sample")])["t"]
@@ -135,12 +146,28 @@ def part_layout(part: str, *, params=(), states=(), scratch=(), summary=(), reco
             _RECORD.claim(part, record))
 
 
+def ext_states(part: str, decl, *, reference: bool = False) -> Fields:
+    """Declare a plant variant's own continuous states (rows from ``EXT0``, at most
+    ``MAX_EXT_PLANT``) or, with ``reference``, a reference variant's (the next
+    ``MAX_EXT_REFERENCE`` rows). Variants of the same kind share rows: one of each flies per
+    driver."""
+    if _EXT.sealed:
+        raise RuntimeError(f"{_EXT.name} is sealed: {part} must be declared before it")
+    start, most = (EXT0 + MAX_EXT_PLANT, MAX_EXT_REFERENCE) if reference else (EXT0,
+                                                                              MAX_EXT_PLANT)
+    f = Fields(part, start, decl)
+    if f.size > most:
+        raise ValueError(f"{part}: {f.size} extension states, at most {most}")
+    _EXT.parts.append(f)
+    return f
+
+
 def seal() -> None:
     """Fix the common layout (called once every common part is imported)."""
     global N_P_COMMON, N_Y_COMMON, N_S_COMMON, N_R_COMMON, CSCR, P0, S_Y, R_Y
     if _PARAMS.sealed:
         return
-    for r in (_PARAMS, _SCRATCH, _STATES, _SUMMARY, _RECORD):
+    for r in (_PARAMS, _SCRATCH, _STATES, _SUMMARY, _RECORD, _EXT):
         r.sealed = True
     if _STATES.n != 20:
         raise RuntimeError(f"common states: {_STATES.n}, the layout reserves 20")
@@ -183,7 +210,7 @@ def controller_layout(name: str, *, params=(), states=(), scratch=(), record=())
     p = Fields(name, N_P_COMMON, params)
     s = Fields(name, N_Y_COMMON, states)
     c = Fields(name, CSCR, scratch)
-    if s.stop > MAX_Y:
+    if s.stop > EXT0:
         raise ValueError(f"controller {name!r}: {s.size} states, at most {MAX_CTRL_STATES}")
     if c.size > MAX_CTRL_SCRATCH:
         raise ValueError(f"controller {name!r}: {c.size} scratch rows, at most "
@@ -197,7 +224,7 @@ def controller_layout(name: str, *, params=(), states=(), scratch=(), record=())
 
 def fingerprint(ctrl: ControllerLayout) -> tuple:
     """Every offset of the common parts and of controller ``ctrl`` (keys the compiled driver)."""
-    regions = (_PARAMS, _SCRATCH, _STATES, _SUMMARY, _RECORD)
+    regions = (_PARAMS, _SCRATCH, _STATES, _SUMMARY, _RECORD, _EXT)
     common = tuple((f.part, *d) for r in regions for f in r.parts for d in f.describe())
     own = tuple(d for f in (ctrl.params, ctrl.states, ctrl.scratch, ctrl.record)
                 for d in f.describe())

@@ -95,6 +95,10 @@ R_A_TRUE, R_SAT = REC["a_true"], REC["sat"]
 
 _INL = {"cache": True, "fastmath": False, "error_model": "numpy", "inline": "always"}
 
+# states beyond the 12 above: none (a plant variant, :mod:`.rigid`, declares its own from EXT0)
+EXT0 = 0
+N_EXT = 0
+
 
 # ------------------------------------------------------------------------------------------------
 # Allocation (eq. 5) and limits
@@ -283,6 +287,11 @@ def trig(B, ln, do_xy):
         put(B, _STH, ln, math.sin(y4))
         put(B, _CPSI, ln, math.cos(y5))
         put(B, _SPSI, ln, math.sin(y5))
+
+
+@njit(**_INL)
+def after_step(B, ln):
+    """After each RK4 step: nothing (eq. 6 integrates its 12 states directly)."""
 
 
 @njit(**_INL)

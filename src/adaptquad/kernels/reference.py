@@ -36,6 +36,39 @@ R_QD, R_QD_DOT = REC["qd"], REC["qd_dot"]
 
 _INL = {"cache": True, "fastmath": False, "error_model": "numpy", "inline": "always"}
 
+# no states of its own (a reference variant, :mod:`.tracking`, declares them from its EXT0)
+EXT0 = 0
+N_EXT = 0
+
+
+@njit(**_INL)
+def active(B, ln):
+    """Whether any output's reference moves (its sines are then evaluated at every stage)."""
+    on = False
+    for i in range(4):
+        on = on or par(B, P_REF_AMP + i, ln) != 0.0
+    return on
+
+
+@njit(**_INL)
+def sample(B, ln):
+    """At a control sample: nothing (the outputs' reference has no outer loop)."""
+
+
+@njit(**_INL)
+def deriv(B, ln):
+    """No states."""
+
+
+@njit(**_INL)
+def reset(B, ln):
+    """No states."""
+
+
+@njit(**_INL)
+def init(B, ln):
+    """No states."""
+
 
 @njit(**_INL)
 def trig_ch(B, ln, i, t):

@@ -46,6 +46,7 @@ _REGISTRY: dict[str, str] = {
     "pid": "adaptquad.kernels.controllers.pid",
     "lqr": "adaptquad.kernels.controllers.lqr",
     "smc": "adaptquad.kernels.controllers.smc",
+    "openloop": "adaptquad.kernels.controllers.openloop",
 }
 
 

@@ -1,0 +1,366 @@
+"""A plant variant: the Newton-Euler rigid body, with first-order rotor dynamics, linear drag and
+wind (``plant.dynamics = "rigid-body"``; docs/plant.md).
+
+The paper's model (eq. 6, :mod:`.plant`) integrates Euler angles and treats their rates as body
+rates. Here the attitude is a unit quaternion q = [w, x, y, z] (body to world, no gimbal
+singularity in the plant) and the rates are body rates omega = [p, q, r]:
+
+    p_dot = v,   m v_dot = -m g e3 + R e3 T + R F_drag + m d_z e3
+    q_dot = 1/2 q (x) [0, omega]
+    I omega_dot = tau - omega x I omega + Jr Omega_r (omega x e3) + I d_att
+    tau_m w_dot_i = w_cmd,i - w_i       (when tau_m > 0; else w_i = w_cmd,i)
+
+with T and tau from the rotor speeds by eq. 5 (the plant's b, d), Omega_r = -w1 + w2 - w3 + w4
+(errata 4), the disturbance d = [d_z, d_att] of eq. 43 as accelerations (world z; body axes),
+and the drag F_drag = -diag(k_lin) v_b - k_rot (sum |w_i|) [v_bx, v_by, 0] of the air-relative
+velocity v_b = R^T (v - wind - gust) in body axes (linear body drag and rotor-induced drag). The
+gust is seeded turbulence with Dryden spectra, as a sum of sines per axis (built by
+:func:`adaptquad.simulate.dryden_sines`), held over each integration step.
+
+The controllers, the observer and the index keep reading the paper's 12 rows: position and
+velocity are states; the Euler angles (ZYX, R = Rz(psi) Ry(theta) Rx(phi), psi unwrapped) and
+their rates are outputs, computed from q and omega at every stage input (``trig``) and after every
+step (``after_step``, which also renormalises q). Their derivative rows are zero.
+
+The gyroscopic torque's sign is the one eq. 5's yaw torques imply, opposite to eq. 6's (a
+second-order term: Omega_r is 0 at hover). To second order in the angles and rates this is
+eq. 6 (tests/test_rigid.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .layout import DY, YT, Y, ext_states, fmax, fmin, get, par, part_layout, put
+from .plant import (  # noqa: F401  (the plant interface the driver calls: shared with eq. 6)
+    _AT,
+    _CPHI,
+    _CPSI,
+    _CTH,
+    _IAT,
+    _JRO,
+    _SPHI,
+    _SPSI,
+    _STH,
+    _UA,
+    _WA,
+    P_B_PLANT,
+    P_D_PLANT,
+    P_G,
+    P_JR_PLANT,
+    P_L,
+    P_LIMITS_ON,
+    P_M,
+    P_NSCHED,
+    P_WMAX,
+    P_WMIN,
+    P_X0,
+    P_XY_ON,
+    R_U_APP,
+    R_W_APP,
+    actuate,
+    alloc,
+    hold,
+    invert_nominal,
+    nominal,
+    schedule,
+)
+from .plant import init as _paper_init
+from .plant import prepare as _paper_prepare
+from .plant import record as _paper_record
+from .plant import reset as _paper_reset
+
+N_GUST = 8  # sines per axis of the turbulence
+PAR, _, SCR, _, _ = part_layout(
+    "rigid",
+    params=[
+        ("tau_m", 1, "s", "rotor time constant (0: rotors follow their commands at once)"),
+        ("drag_lin", 3, "N s/m", "linear drag along the body axes"),
+        ("drag_rotor", 1, "N s^2/m", "rotor-induced drag: force per (m/s) per (rad/s) summed"),
+        ("wind", 3, "m/s", "wind velocity (world frame)"),
+        ("gust_on", 1, "bool", "turbulence on"),
+        ("gust_amp", 3 * N_GUST, "m/s", "turbulence: amplitudes of the sines, per axis x, y, z"),
+        ("gust_cd", 3 * N_GUST, "-", "cos(omega_k dt) of each sine (one step's rotation)"),
+        ("gust_sd", 3 * N_GUST, "-", "sin(omega_k dt)"),
+        ("gust_s0", 3 * N_GUST, "-", "sin of each sine's phase at t = 0"),
+        ("gust_c0", 3 * N_GUST, "-", "cos of it"),
+    ],
+    scratch=[
+        ("gust_s", 3 * N_GUST, "-", "sin(omega_k t + phase_k) at the step's start"),
+        ("gust_c", 3 * N_GUST, "-", "cos of it"),
+        ("gust", 3, "m/s", "turbulent wind velocity over the step (held)"),
+    ],
+)
+P_TAU_M, P_DRAG_LIN, P_DRAG_ROTOR, P_WIND = (PAR["tau_m"], PAR["drag_lin"], PAR["drag_rotor"],
+                                             PAR["wind"])
+P_GUST_ON, P_GUST_AMP, P_GUST_CD, P_GUST_SD = (PAR["gust_on"], PAR["gust_amp"], PAR["gust_cd"],
+                                               PAR["gust_sd"])
+P_GUST_S0, P_GUST_C0 = PAR["gust_s0"], PAR["gust_c0"]
+_GS, _GC, _GUST = SCR["gust_s"], SCR["gust_c"], SCR["gust"]
+EXT = ext_states(
+    "rigid",
+    [
+        ("quat", 4, "-", "attitude quaternion [w, x, y, z], body to world"),
+        ("omega", 3, "rad/s", "body rates p, q, r"),
+        ("rotor", 4, "rad/s", "rotor speeds (states of the rotor lag)"),
+    ],
+)
+EXT0 = EXT.start
+N_EXT = EXT.size
+Y_QUAT, Y_OMEGA, Y_ROTOR = EXT["quat"], EXT["omega"], EXT["rotor"]
+
+_INL = {"cache": True, "fastmath": False, "error_model": "numpy", "inline": "always"}
+_TWO_PI = 2.0 * math.pi
+
+
+# ------------------------------------------------------------------------------------------------
+# Attitude: quaternion <-> ZYX Euler angles, body rates <-> Euler rates
+# ------------------------------------------------------------------------------------------------
+@njit(**_INL)
+def rotation(qw, qx, qy, qz):
+    """The rotation matrix (row-major, 9 values) of q / |q| (any q != 0)."""
+    s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
+    return (1.0 - s * (qy * qy + qz * qz), s * (qx * qy - qw * qz), s * (qx * qz + qw * qy),
+            s * (qx * qy + qw * qz), 1.0 - s * (qx * qx + qz * qz), s * (qy * qz - qw * qx),
+            s * (qx * qz - qw * qy), s * (qy * qz + qw * qx), 1.0 - s * (qx * qx + qy * qy))
+
+
+@njit(**_INL)
+def from_euler(phi, theta, psi):
+    """The quaternion of ZYX Euler angles (R = Rz(psi) Ry(theta) Rx(phi))."""
+    cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+@njit(**_INL)
+def _euler(B, ln, base, psi_ref):
+    """Euler angles and Euler rates of the quaternion and body rates in rows ``base`` (Y or YT)
+    into that state's rows 3-5 and 9-11; psi is unwrapped to the branch nearest ``psi_ref``.
+    Returns (cos phi, cos theta, sin phi, sin theta, cos psi, sin psi)."""
+    r11, _, _, r21, _, _, r31, r32, r33 = rotation(
+        get(B, base + Y_QUAT, ln), get(B, base + Y_QUAT + 1, ln),
+        get(B, base + Y_QUAT + 2, ln), get(B, base + Y_QUAT + 3, ln))
+    sth = -fmax(-1.0, fmin(1.0, r31))
+    cth = math.sqrt(r32 * r32 + r33 * r33)  # >= 0: theta in [-pi/2, pi/2]
+    phi = math.atan2(r32, r33)
+    theta = math.asin(sth)
+    psi = math.atan2(r21, r11)
+    psi += _TWO_PI * math.floor((psi_ref - psi) / _TWO_PI + 0.5)
+    ic = 1.0 / cth
+    sphi, cphi = r32 * ic, r33 * ic
+    spsi, cpsi = r21 * ic, r11 * ic
+    p = get(B, base + Y_OMEGA, ln)
+    q = get(B, base + Y_OMEGA + 1, ln)
+    r = get(B, base + Y_OMEGA + 2, ln)
+    a = (sphi * q + cphi * r) * ic
+    put(B, base + 3, ln, phi)
+    put(B, base + 4, ln, theta)
+    put(B, base + 5, ln, psi)
+    put(B, base + 9, ln, p + sth * a)  # phi_dot = p + (s_phi q + c_phi r) tan(theta)
+    put(B, base + 10, ln, cphi * q - sphi * r)
+    put(B, base + 11, ln, a)  # psi_dot = (s_phi q + c_phi r) / cos(theta)
+    return cphi, cth, sphi, sth, cpsi, spsi
+
+
+# ------------------------------------------------------------------------------------------------
+# The plant interface (see :mod:`.plant`)
+# ------------------------------------------------------------------------------------------------
+@njit(**_INL)
+def _rotor(B, ln, i, lag):
+    """Rotor i's speed that makes the forces now: the lag's state, or the applied command."""
+    return get(B, YT + Y_ROTOR + i, ln) if lag else get(B, _WA + i, ln)
+
+
+@njit(**_INL)
+def deriv(B, ln, dd0, dd1, dd2, dd3):
+    """dy/dt of the rigid body at the stage input, disturbance d = (dd0..dd3)."""
+    qw = get(B, YT + Y_QUAT, ln)
+    qx = get(B, YT + Y_QUAT + 1, ln)
+    qy = get(B, YT + Y_QUAT + 2, ln)
+    qz = get(B, YT + Y_QUAT + 3, ln)
+    p = get(B, YT + Y_OMEGA, ln)
+    q = get(B, YT + Y_OMEGA + 1, ln)
+    r = get(B, YT + Y_OMEGA + 2, ln)
+    r11, r12, r13, r21, r22, r23, r31, r32, r33 = rotation(qw, qx, qy, qz)
+    lag = par(B, P_TAU_M, ln) > 0.0
+    w0 = _rotor(B, ln, 0, lag)
+    w1 = _rotor(B, ln, 1, lag)
+    w2 = _rotor(B, ln, 2, lag)
+    w3 = _rotor(B, ln, 3, lag)
+    bp = par(B, P_B_PLANT, ln)
+    arm = par(B, P_L, ln)
+    # eq. 5 with the plant's b, d from the rotor states (w |w|: w^2 for w >= 0)
+    l0, l1, l2, l3 = alloc(w0 * abs(w0), w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), bp,
+                           par(B, P_D_PLANT, ln), arm)
+    thrust = l0 if lag else get(B, _UA, ln)
+    tx = l1 if lag else get(B, _UA + 1, ln)
+    ty = l2 if lag else get(B, _UA + 2, ln)
+    tz = l3 if lag else get(B, _UA + 3, ln)
+    jro_l = par(B, P_JR_PLANT, ln) * (-w0 + w1 - w2 + w3)  # errata 4
+    jro = jro_l if lag else get(B, _JRO, ln)
+    # drag of the air-relative velocity, in body axes
+    vx = get(B, YT + 6, ln)
+    vy = get(B, YT + 7, ln)
+    vz = get(B, YT + 8, ln)
+    ax_ = vx - par(B, P_WIND, ln) - get(B, _GUST, ln)
+    ay_ = vy - par(B, P_WIND + 1, ln) - get(B, _GUST + 1, ln)
+    az_ = vz - par(B, P_WIND + 2, ln) - get(B, _GUST + 2, ln)
+    vbx = r11 * ax_ + r21 * ay_ + r31 * az_
+    vby = r12 * ax_ + r22 * ay_ + r32 * az_
+    vbz = r13 * ax_ + r23 * ay_ + r33 * az_
+    kr = par(B, P_DRAG_ROTOR, ln) * (abs(w0) + abs(w1) + abs(w2) + abs(w3))
+    fbx = -(par(B, P_DRAG_LIN, ln) + kr) * vbx
+    fby = -(par(B, P_DRAG_LIN + 1, ln) + kr) * vby
+    fbz = -par(B, P_DRAG_LIN + 2, ln) * vbz + thrust
+    im = get(B, _IAT, ln)
+    put(B, DY, ln, vx)
+    put(B, DY + 1, ln, vy)
+    put(B, DY + 2, ln, vz)
+    put(B, DY + 3, ln, 0.0)  # Euler angles and rates: outputs, not states
+    put(B, DY + 4, ln, 0.0)
+    put(B, DY + 5, ln, 0.0)
+    put(B, DY + 6, ln, (r11 * fbx + r12 * fby + r13 * fbz) * im)
+    put(B, DY + 7, ln, (r21 * fbx + r22 * fby + r23 * fbz) * im)
+    put(B, DY + 8, ln, (r31 * fbx + r32 * fby + r33 * fbz) * im - par(B, P_G, ln) + dd0)
+    put(B, DY + 9, ln, 0.0)
+    put(B, DY + 10, ln, 0.0)
+    put(B, DY + 11, ln, 0.0)
+    # q_dot = 1/2 q (x) [0, omega]
+    put(B, DY + Y_QUAT, ln, -0.5 * (qx * p + qy * q + qz * r))
+    put(B, DY + Y_QUAT + 1, ln, 0.5 * (qw * p + qy * r - qz * q))
+    put(B, DY + Y_QUAT + 2, ln, 0.5 * (qw * q + qz * p - qx * r))
+    put(B, DY + Y_QUAT + 3, ln, 0.5 * (qw * r + qx * q - qy * p))
+    # Euler's equations with the rotors' gyroscopic torque +Jr Omega_r (omega x e3): the sign
+    # eq. 5's yaw torques imply (rotors 2, 4 spin clockwise, so the rotors' angular momentum is
+    # -Jr Omega_r e3); eq. 6 prints the opposite sign (docs/paper-deviations.md)
+    a1 = get(B, _AT + 1, ln)
+    a2 = get(B, _AT + 2, ln)
+    a3 = get(B, _AT + 3, ln)
+    put(B, DY + Y_OMEGA, ln, (q * r * (a2 - a3) + jro * q + tx) * get(B, _IAT + 1, ln) + dd1)
+    put(B, DY + Y_OMEGA + 1, ln, (r * p * (a3 - a1) - jro * p + ty) * get(B, _IAT + 2, ln) + dd2)
+    put(B, DY + Y_OMEGA + 2, ln, (p * q * (a1 - a2) + tz) * get(B, _IAT + 3, ln) + dd3)
+    itau = 1.0 / par(B, P_TAU_M, ln)
+    for i in range(4):
+        d = (get(B, _WA + i, ln) - get(B, YT + Y_ROTOR + i, ln)) * itau
+        put(B, DY + Y_ROTOR + i, ln, d if lag else 0.0)
+
+
+@njit(**_INL)
+def trig(B, ln, do_xy):
+    """The stage input's Euler angles, their rates and their cosines and sines (every stage:
+    the rigid body always moves in x, y)."""
+    cphi, cth, sphi, sth, cpsi, spsi = _euler(B, ln, YT, get(B, Y + 5, ln))
+    put(B, _CPHI, ln, cphi)
+    put(B, _CTH, ln, cth)
+    put(B, _SPHI, ln, sphi)
+    put(B, _STH, ln, sth)
+    put(B, _CPSI, ln, cpsi)
+    put(B, _SPSI, ln, spsi)
+
+
+@njit(**_INL)
+def after_step(B, ln):
+    """After each RK4 step: renormalise q; the Euler rows of the new state."""
+    qw = get(B, Y + Y_QUAT, ln)
+    qx = get(B, Y + Y_QUAT + 1, ln)
+    qy = get(B, Y + Y_QUAT + 2, ln)
+    qz = get(B, Y + Y_QUAT + 3, ln)
+    n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    put(B, Y + Y_QUAT, ln, qw * n)
+    put(B, Y + Y_QUAT + 1, ln, qx * n)
+    put(B, Y + Y_QUAT + 2, ln, qy * n)
+    put(B, Y + Y_QUAT + 3, ln, qz * n)
+    _euler(B, ln, Y, get(B, Y + 5, ln))
+
+
+@njit(**_INL)
+def prepare(B, ln):
+    """Once per step: the inverses of the true parameters (eq. 6's), and the turbulence: its
+    value at the step's start, held over the step, then each sine rotated by one step (exact
+    recurrence: sin and cos of omega_k (t + dt) from those of omega_k t)."""
+    _paper_prepare(B, ln)
+    if par(B, P_GUST_ON, ln) != 0.0:
+        for a in range(3):
+            g = 0.0
+            for k in range(N_GUST):
+                i = a * N_GUST + k
+                sn = get(B, _GS + i, ln)
+                cs = get(B, _GC + i, ln)
+                g += par(B, P_GUST_AMP + i, ln) * sn
+                cd = par(B, P_GUST_CD + i, ln)
+                sd = par(B, P_GUST_SD + i, ln)
+                put(B, _GS + i, ln, sn * cd + cs * sd)
+                put(B, _GC + i, ln, cs * cd - sn * sd)
+            put(B, _GUST + a, ln, g)
+
+
+@njit(**_INL)
+def hover_speed(B, ln):
+    """sqrt(m g / (4 b)) of the plant's m, b (in the limits when they apply)."""
+    w = math.sqrt(par(B, P_M, ln) * par(B, P_G, ln) / (4.0 * par(B, P_B_PLANT, ln)))
+    wl = fmax(par(B, P_WMIN, ln), fmin(par(B, P_WMAX, ln), w))
+    return wl if par(B, P_LIMITS_ON, ln) != 0.0 else w
+
+
+@njit(**_INL)
+def _reset_ext(B, ln):
+    """Quaternion and body rates of the initial Euler angles and rates; rotors at hover."""
+    phi = par(B, P_X0 + 3, ln)
+    theta = par(B, P_X0 + 4, ln)
+    psi = par(B, P_X0 + 5, ln)
+    qw, qx, qy, qz = from_euler(phi, theta, psi)
+    put(B, Y + Y_QUAT, ln, qw)
+    put(B, Y + Y_QUAT + 1, ln, qx)
+    put(B, Y + Y_QUAT + 2, ln, qy)
+    put(B, Y + Y_QUAT + 3, ln, qz)
+    dphi = par(B, P_X0 + 9, ln)
+    dth = par(B, P_X0 + 10, ln)
+    dpsi = par(B, P_X0 + 11, ln)
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(theta), math.cos(theta)
+    put(B, Y + Y_OMEGA, ln, dphi - sth * dpsi)
+    put(B, Y + Y_OMEGA + 1, ln, cphi * dth + sphi * cth * dpsi)
+    put(B, Y + Y_OMEGA + 2, ln, -sphi * dth + cphi * cth * dpsi)
+    wh = hover_speed(B, ln)
+    for i in range(4):
+        put(B, Y + Y_ROTOR + i, ln, wh)
+        put(B, _WA + i, ln, wh)  # the lag's target until the first control sample
+    for i in range(3 * N_GUST):
+        put(B, _GS + i, ln, par(B, P_GUST_S0 + i, ln))
+        put(B, _GC + i, ln, par(B, P_GUST_C0 + i, ln))
+    for a in range(3):
+        put(B, _GUST + a, ln, 0.0)
+
+
+@njit(**_INL)
+def reset(B, ln):
+    """Initial state (also the reset of a finished lane)."""
+    _paper_reset(B, ln)
+    _reset_ext(B, ln)
+
+
+@njit(**_INL)
+def init(B, ln):
+    """Start of a flight."""
+    _paper_init(B, ln)
+    _reset_ext(B, ln)
+
+
+@njit(**_INL)
+def record(B, ln, row):
+    """The plant's record columns; with the rotor lag, the applied speeds and forces are the
+    rotor states and what they make."""
+    _paper_record(B, ln, row)
+    if par(B, P_TAU_M, ln) > 0.0:
+        w = (get(B, Y + Y_ROTOR, ln), get(B, Y + Y_ROTOR + 1, ln), get(B, Y + Y_ROTOR + 2, ln),
+             get(B, Y + Y_ROTOR + 3, ln))
+        u = alloc(w[0] * abs(w[0]), w[1] * abs(w[1]), w[2] * abs(w[2]), w[3] * abs(w[3]),
+                  par(B, P_B_PLANT, ln), par(B, P_D_PLANT, ln), par(B, P_L, ln))
+        for i in range(4):
+            row[R_W_APP + i] = w[i]
+            row[R_U_APP + i] = u[i]
