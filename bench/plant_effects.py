@@ -1,0 +1,114 @@
+"""Which plant effect breaks the paper's adaptive controller first (issue 12, item 4).
+
+    python bench/plant_effects.py [--samples 1000] [--json OUT.json]
+
+1. sim3 (Table 2 row-1 gains) and figure8 (its own gains), one flight each, flown on eq. 6, on
+   the rigid body, and on the rigid body with each effect on its own and then all together:
+   status, J (the scenario's index), settling of z, largest roll / pitch and, for figure8, the
+   RMS position error after the first lap.
+2. The rotor lag alone, swept: the largest time constant at which sim3 with the row-1 gains
+   still completes, and the share of 512 sim3 flights with gains log-uniform in
+   [0.1, 5]^3 (seed 0) that complete, at each time constant.
+3. A Monte-Carlo study of ``sim3-uncertain`` (``--samples``, seed of the scenario), the row-1
+   gains, on eq. 6 and on the rigid body with all effects: the success rate and the mean J.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import numpy as np
+
+EFFECTS = {
+    "rotor lag 0.03 s": {"plant.tau_m_s": 0.03},
+    "linear drag [0.1, 0.1, 0.2] N s/m": {"plant.drag_linear_N_s_m": [0.1, 0.1, 0.2]},
+    "rotor drag 1e-4 N s^2/m": {"plant.drag_rotor_N_s2_m": 1e-4},
+    "wind 2 m/s (through the linear drag)": {"plant.drag_linear_N_s_m": [0.1, 0.1, 0.2],
+                                             "plant.wind_m_s": [2.0, 0.0, 0.0]},
+    "turbulence sigma [0.4, 0.4, 0.2] m/s (V = 2 m/s, through the linear drag)": {
+        "plant.drag_linear_N_s_m": [0.1, 0.1, 0.2], "plant.turbulence_sigma_m_s": [0.4, 0.4, 0.2],
+        "plant.turbulence_airspeed_m_s": 2.0},
+}
+CLEAN = {"plant.tau_m_s": 0.0, "plant.drag_linear_N_s_m": [0.0, 0.0, 0.0],
+         "plant.drag_rotor_N_s2_m": 0.0, "plant.wind_m_s": [0.0, 0.0, 0.0],
+         "plant.turbulence_sigma_m_s": [0.0, 0.0, 0.0], "plant.turbulence_airspeed_m_s": 0.0}
+
+
+def _configs(sc):
+    rigid = {"plant.dynamics": "rigid-body"}
+    everything = dict(rigid)
+    for v in EFFECTS.values():
+        everything.update(v)
+    everything["plant.drag_rotor_N_s2_m"] = 1e-4
+    everything["plant.wind_m_s"] = [2.0, 0.0, 0.0]
+    out = {"eq. 6 (paper)": sc.replace(**{"plant.dynamics": "paper", **CLEAN}),
+           "rigid body": sc.replace(**rigid, **CLEAN)}
+    for label, v in EFFECTS.items():
+        out[f"rigid body + {label}"] = out["rigid body"].replace(**v)
+    out["rigid body, all effects"] = sc.replace(**everything)
+    return out
+
+
+def _flight(sc) -> dict:
+    from adaptquad.performance import flight_metrics
+    from adaptquad.simulate import simulate
+
+    r = simulate(sc)
+    m = flight_metrics(r)
+    row = {"status": r.status_message, "J": round(r.cost, 4),
+           "settle_z_s": m["outputs"]["z"]["settling_time_s"],
+           "max_tilt_deg": round(math.degrees(float(np.max(np.abs(r.states[:, 3:5])))), 2)}
+    if r.position_reference is not None:
+        err = np.linalg.norm(r.states[:, :3] - r.position_reference, axis=1)
+        lap = r.t > sc.trajectory.period_s
+        row["rms_position_m"] = (round(float(np.sqrt(np.mean(err[lap] ** 2))), 4)
+                                 if lap.any() else None)
+    return row
+
+
+def main(argv=None) -> int:
+    from adaptquad import montecarlo as mc
+    from adaptquad.scenario import load_scenario
+    from adaptquad.simulate import build_params, set_gains, simulate, simulate_batch
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=1000)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    res: dict = {"flights": {}, "lag_sweep": [], "montecarlo": {}}
+    for name in ("sim3", "figure8"):
+        for label, sc in _configs(load_scenario(name)).items():
+            res["flights"][f"{name}: {label}"] = row = _flight(sc)
+            print(f"{name:8s} {label:45s} {row}")
+    sim3 = load_scenario("sim3").replace(**{"plant.dynamics": "rigid-body"})
+    rng = np.random.default_rng(0)
+    gains = np.exp(rng.uniform(math.log(0.1), math.log(5.0), (512, 3)))
+    for tau in (0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12):
+        sc = sim3.replace(**{"plant.tau_m_s": tau})
+        P = np.tile(build_params(sc), (512, 1))
+        set_gains(P, ["lambda", "gamma1", "k_d"], gains)
+        ok = float(np.mean(np.array(simulate_batch(P, sc).status) == "ok"))
+        row1 = simulate(sc).status_message
+        res["lag_sweep"].append({"tau_m_s": tau, "row1": row1, "random_gains_completed": ok})
+        print(f"tau_m {tau:5.3f} s: row-1 gains {row1}; random gains completed {ok:.1%}")
+    unc = load_scenario("sim3-uncertain")
+    for label, sets in (("eq. 6", {}), ("rigid body, all effects", {
+            "plant.dynamics": "rigid-body", "plant.tau_m_s": 0.03,
+            "plant.drag_linear_N_s_m": [0.1, 0.1, 0.2], "plant.drag_rotor_N_s2_m": 1e-4,
+            "plant.wind_m_s": [2.0, 0.0, 0.0], "plant.turbulence_sigma_m_s": [0.4, 0.4, 0.2]})):
+        g = mc.summarise(mc.run_study(unc.replace(**sets), a.samples))["gain_sets"]
+        e = next(iter(g.values()))
+        res["montecarlo"][label] = row = {
+            "success_rate": e["success_rate"], "diverged": e["diverged"],
+            "settled_rate": e["settled_rate"], "j_mean": e["metrics"]["j"]["mean"]}
+        print(f"sim3-uncertain, {a.samples} samples, {label}: {row}")
+    if a.json:
+        with open(a.json, "w", encoding="utf-8") as fh:
+            json.dump(res, fh, indent=1, default=str)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
