@@ -32,7 +32,8 @@ from numba import njit
 
 from .layout import DY, YT, Y, ext_states, fmax, fmin, get, par, part_layout, put
 from .plant import P_G, P_X0
-from .reference import _QD, _QD1, R_QD, R_QD_DOT
+from .reference import hold  # noqa: F401  (q_d, q_d_dot kept for the record as the paper's)
+from .reference import record as _outputs_record
 
 MAX_SEGMENTS = 16  # minimum-jerk segments (waypoints - 1)
 
@@ -228,18 +229,9 @@ def init(B, ln):
 
 
 @njit(**_INL)
-def hold(B, ln, qd, qd1):
-    """Keep the sample's q_d, q_d_dot for the record (in the reference's columns)."""
-    for i in range(4):
-        put(B, _QD + i, ln, qd[i])
-        put(B, _QD1 + i, ln, qd1[i])
-
-
-@njit(**_INL)
 def record(B, ln, row):
-    for i in range(4):
-        row[R_QD + i] = get(B, _QD + i, ln)
-        row[R_QD_DOT + i] = get(B, _QD1 + i, ln)
+    """q_d, q_d_dot in the reference's columns (its ``hold`` keeps them), then p_d, p_d_dot."""
+    _outputs_record(B, ln, row)
     for i in range(3):
         row[R_POS_REF + i] = get(B, _PDH + i, ln)
         row[R_VEL_REF + i] = get(B, _PDH + 3 + i, ln)
