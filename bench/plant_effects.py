@@ -11,6 +11,12 @@
    [0.1, 5]^3 (seed 0) that complete, at each time constant.
 3. A Monte-Carlo study of ``sim3-uncertain`` (``--samples``, seed of the scenario), the row-1
    gains, on eq. 6 and on the rigid body with all effects: the success rate and the mean J.
+4. A Monte-Carlo study of ``figure8`` (``--samples``, seed 0) with the uncertainty of
+   ``sim3-uncertain``'s plant (m, Ixx, Iyy, Izz x uniform(0.7, 1.3), b x uniform(0.9, 1.1)) and
+   the initial attitude uniform in +-5 deg: how many flights diverge, and the RMS position error
+   of the completed ones after the first lap (recorded flights).
+
+``--only figure8`` runs part 4 alone.
 """
 
 from __future__ import annotations
@@ -76,8 +82,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1000)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--only", choices=["figure8"], default=None)
     a = ap.parse_args(argv)
     res: dict = {"flights": {}, "lag_sweep": [], "montecarlo": {}}
+    if a.only == "figure8":
+        res["figure8_montecarlo"] = _figure8_mc(a.samples)
+        if a.json:
+            with open(a.json, "w", encoding="utf-8") as fh:
+                json.dump(res, fh, indent=1, default=str)
+        return 0
     for name in ("sim3", "figure8"):
         for label, sc in _configs(load_scenario(name)).items():
             res["flights"][f"{name}: {label}"] = row = _flight(sc)
@@ -104,10 +117,40 @@ def main(argv=None) -> int:
             "success_rate": e["success_rate"], "diverged": e["diverged"],
             "settled_rate": e["settled_rate"], "j_mean": e["metrics"]["j"]["mean"]}
         print(f"sim3-uncertain, {a.samples} samples, {label}: {row}")
+    res["figure8_montecarlo"] = _figure8_mc(a.samples)
     if a.json:
         with open(a.json, "w", encoding="utf-8") as fh:
             json.dump(res, fh, indent=1, default=str)
     return 0
+
+
+def _figure8_mc(n: int) -> dict:
+    from adaptquad.kernels import names as K
+    from adaptquad.scenario import load_scenario
+    from adaptquad.simulate import simulate
+    from adaptquad.uncertainty import sample_rows
+
+    sc = load_scenario("figure8").replace(**{
+        "uncertainty.m": "uniform(0.7, 1.3)", "uncertainty.Ixx": "uniform(0.7, 1.3)",
+        "uncertainty.Iyy": "uniform(0.7, 1.3)", "uncertainty.Izz": "uniform(0.7, 1.3)",
+        "uncertainty.b": "uniform(0.9, 1.1)", "uncertainty.roll_deg": "uniform(-5.0, 5.0)",
+        "uncertainty.pitch_deg": "uniform(-5.0, 5.0)", "uncertainty.yaw_deg": "uniform(-5.0, 5.0)",
+        "uncertainty.seed": 0})
+    from adaptquad.simulate import simulate_batch
+
+    P, _ = sample_rows(sc, np.arange(n), 0)
+    S = simulate_batch(P, sc)
+    ok = np.array(S.status) == "ok"
+    rms = []
+    for i in np.flatnonzero(ok)[:50]:  # recorded flights of the first 50 completed samples
+        r = simulate(sc, sample=int(i), seed=0)
+        err = np.linalg.norm(r.states[:, :3] - r.position_reference, axis=1)
+        rms.append(float(np.sqrt(np.mean(err[r.t > sc.trajectory.period_s] ** 2))))
+    out = {"samples": n, "completed": int(ok.sum()),
+           "diverged": int(np.sum(S.status_code != K.ST_OK)),
+           "rms_position_m_first50": {"median": float(np.median(rms)), "max": float(np.max(rms))}}
+    print(f"figure8 Monte-Carlo, {n} samples: {out}")
+    return out
 
 
 if __name__ == "__main__":

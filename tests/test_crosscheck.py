@@ -339,3 +339,33 @@ def test_adaptquad_rigid_body_against_rotorpy():
     bounds = {"pos": 5e-9, "vel": 4e-9, "euler": 3e-10, "euler_rates": 2e-9, "rotor_speeds": 8e-8}
     bad = {k: (err[k], bounds[k]) for k in bounds if not err[k] < bounds[k]}
     assert not bad, f"error above bound: {bad}"
+
+
+@needs_rotorpy
+def test_paper_controller_flies_rotorpy_like_adaptquad():
+    """Closed loop: the paper's adaptive controller (the independent numpy law of
+    adaptquad.reference_model) flying RotorPy's vehicle (its own right-hand side and motor lag,
+    DOP853) against the compiled kernel flying adaptquad's rigid body, on sim3 without the
+    disturbance and the observer (RotorPy has no disturbance input) and with Jr = 0.
+
+    Measured over 5 s: 2.2e-8 m/s (z_dot), 8.6e-9 m (z), 4e-10 rad (angles), 2e-9 rad/s;
+    over the 3 s flown here, less. Both integrate the adaptive estimates with the vehicle's
+    state at every stage; what is left is RK4's error at 1 ms. The bounds are ~10x."""
+    from adaptquad.scenario import load_scenario
+    from adaptquad.simulate import simulate
+
+    sc = load_scenario("sim3").replace(**{
+        "observer.enabled": False, "disturbance.enabled": False, "plant.dynamics": "rigid-body",
+        "plant.tau_m_s": TAU_M, "vehicle.Jr": 0.0, "simulation.duration_s": 3.0})
+    r = simulate(sc)
+    assert r.status == "ok"
+    out = crosscheck.fly_rotorpy_closed_loop(sc)
+    n = min(len(r.t), len(out["t"]))
+    assert n >= 3000
+    np.testing.assert_allclose(r.t[:n], out["t"][:n], rtol=0, atol=1e-12)
+    d = np.abs(r.states[:n] - out["states"][:n]).max(axis=0)
+    assert np.max(np.abs(r.states[:n, 2] - r.states[0, 2])) > 0.5  # (z climbs to its set point)
+    assert np.all(d[[2, 8]] < 2e-7), d  # z, z_dot
+    assert np.all(d[3:6] < 5e-9), d  # angles
+    assert np.all(d[9:12] < 3e-8), d  # their rates
+    assert np.all(d[[0, 1, 6, 7]] < 3e-7), d  # x, y drift (not controlled)

@@ -347,3 +347,94 @@ def fly_rotorpy_open_loop(vehicle: dict, rotor_speeds: Callable[[float], np.ndar
     out["euler_rates"] = euler_rates_from_body_rates(euler, out["body_rates"])
     out["t"] = t
     return out
+
+
+def fly_rotorpy_closed_loop(sc, t_final: float | None = None, rtol: float = 1e-10,
+                            atol: float = 1e-12) -> dict:
+    """Fly RotorPy's vehicle under adaptquad's controller of scenario ``sc``, closed loop.
+
+    The controller is the independent numpy one of :mod:`adaptquad.reference_model`: the
+    paper's adaptive law, or a baseline. At each control sample t_k it takes RotorPy's state
+    (as Euler angles and Euler-angle rates), gives v, then u1 = v1 / (cos phi cos theta), eq. 5's
+    inverse and the rotor limits, and commands those rotor speeds, held. Over [t_k, t_k + Tc)
+    one DOP853 integration carries RotorPy's vehicle (its own right-hand side,
+    ``Multirotor._s_dot_fn``, with its motor lag) together with the controller's states (the
+    adaptive estimates, integrated on the vehicle's state at every stage, as the kernel does).
+    RotorPy has no disturbance input, no observer and no rotor inertia here: ``sc`` must have the
+    disturbance and the observer off and ``vehicle.Jr = 0``. Rotors start at the hover speed,
+    as adaptquad's rigid body does.
+
+    Returns
+    -------
+    dict of numpy arrays at the control samples
+        ``t``, ``states`` (n, 12) in adaptquad's order, ``w_cmd`` (n, 4) the applied commands.
+    """
+    from scipy.integrate import solve_ivp
+
+    from .reference_model import ReferenceModel
+
+    if sc.disturbance.enabled or sc.observer.enabled:
+        raise ValueError("RotorPy closed loop: set disturbance.enabled and observer.enabled "
+                         "to false (RotorPy has no disturbance input)")
+    if sc.vehicle.Jr != 0.0:
+        raise ValueError("RotorPy closed loop: set vehicle.Jr = 0 (RotorPy has no rotor inertia)")
+    veh = _vehicle(sc.vehicle)
+    tau_m = sc.plant.tau_m_s
+    model = rotorpy_multirotor(veh, tau_m if tau_m > 0 else math.inf)
+    rm = ReferenceModel(sc)
+    ctrl = rm.ctrl
+    tc = sc.simulation.control_period_s
+    n = int(round((sc.simulation.duration_s if t_final is None else t_final) / tc))
+    w_hover = math.sqrt(veh["m"] * veh["g"] / (4.0 * veh["b"]))
+    x0 = rm.x0.copy()
+    s = _pack(rotorpy_state(x0, np.full(4, w_hover)))
+    xc = ctrl.states0(x0.copy(), rm.reference(0.0))
+    nc = len(xc)
+    psi_prev = x0[5]
+
+    def twelve(sv, psi_ref):
+        eul = quat_to_euler(sv[6:10])
+        eul[2] += 2.0 * math.pi * round((psi_ref - eul[2]) / (2.0 * math.pi))
+        return np.concatenate([sv[0:3], eul, sv[3:6], euler_rates_from_body_rates(eul,
+                                                                                   sv[10:13])])
+
+    out_t, out_x, out_w = [], [], []
+    omega_r = 0.0
+    for k in range(n + 1):
+        t = k * tc
+        x = twelve(s, psi_prev)
+        psi_prev = x[5]
+        ref = rm.reference(t)
+        v = np.asarray(ctrl.command(t, x, xc, ref, omega_r), dtype=float)
+        u = np.array([v[0] / (math.cos(x[3]) * math.cos(x[4])), v[1], v[2], v[3]])
+        w2 = rm.Minv @ u
+        wc = np.sign(w2) * np.sqrt(np.abs(w2))
+        sat = bool(rm.limits and np.any((wc > rm.wmax) | (wc < rm.wmin)))
+        w = np.clip(wc, rm.wmin, rm.wmax) if rm.limits else wc
+        omega_r = -w[0] + w[1] - w[2] + w[3]
+        out_t.append(t)
+        out_x.append(x)
+        out_w.append(w)
+        if k == n:
+            break
+        if not math.isfinite(tau_m) or tau_m == 0.0:
+            s[16:20] = w
+
+        def rhs(tt, y, w=w, sat=sat, psi_ref=psi_prev):
+            dy = np.empty_like(y)
+            dy[:20] = model._s_dot_fn(tt, y[:20], w)
+            if nc:
+                dy[20:] = ctrl.rhs(tt, twelve(y[:20], psi_ref), y[20:], rm.reference(tt), sat)
+            return dy
+
+        y = solve_ivp(rhs, (t, t + tc), np.concatenate([s, xc]), method="DOP853", rtol=rtol,
+                      atol=atol).y[:, -1]
+        s, xc = y[:20].copy(), y[20:].copy()
+        s[6:10] /= np.linalg.norm(s[6:10])
+    return {"t": np.array(out_t), "states": np.array(out_x), "w_cmd": np.array(out_w)}
+
+
+def _pack(state: dict) -> np.ndarray:
+    """RotorPy's state dict as its internal vector (x, v, q, w, wind, rotor speeds)."""
+    return np.concatenate([state["x"], state["v"], state["q"], state["w"],
+                           state.get("wind", np.zeros(3)), state["rotor_speeds"]]).astype(float)
