@@ -75,22 +75,26 @@ def _flight(sc) -> dict:
 
 
 def main(argv=None) -> int:
-    from adaptquad import montecarlo as mc
-    from adaptquad.scenario import load_scenario
-    from adaptquad.simulate import build_params, set_gains, simulate, simulate_batch
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1000)
     ap.add_argument("--json", default=None)
     ap.add_argument("--only", choices=["figure8"], default=None)
     a = ap.parse_args(argv)
     res: dict = {"flights": {}, "lag_sweep": [], "montecarlo": {}}
-    if a.only == "figure8":
-        res["figure8_montecarlo"] = _figure8_mc(a.samples)
-        if a.json:
-            with open(a.json, "w", encoding="utf-8") as fh:
-                json.dump(res, fh, indent=1, default=str)
-        return 0
+    if a.only != "figure8":
+        _parts_1_to_3(a.samples, res)
+    res["figure8_montecarlo"] = _figure8_mc(a.samples)
+    if a.json:
+        with open(a.json, "w", encoding="utf-8") as fh:
+            json.dump(res, fh, indent=1, default=str)
+    return 0
+
+
+def _parts_1_to_3(samples: int, res: dict) -> None:
+    from adaptquad import montecarlo as mc
+    from adaptquad.scenario import load_scenario
+    from adaptquad.simulate import build_params, set_gains, simulate, simulate_batch
+
     for name in ("sim3", "figure8"):
         for label, sc in _configs(load_scenario(name)).items():
             res["flights"][f"{name}: {label}"] = row = _flight(sc)
@@ -111,23 +115,18 @@ def main(argv=None) -> int:
             "plant.dynamics": "rigid-body", "plant.tau_m_s": 0.03,
             "plant.drag_linear_N_s_m": [0.1, 0.1, 0.2], "plant.drag_rotor_N_s2_m": 1e-4,
             "plant.wind_m_s": [2.0, 0.0, 0.0], "plant.turbulence_sigma_m_s": [0.4, 0.4, 0.2]})):
-        g = mc.summarise(mc.run_study(unc.replace(**sets), a.samples))["gain_sets"]
+        g = mc.summarise(mc.run_study(unc.replace(**sets), samples))["gain_sets"]
         e = next(iter(g.values()))
         res["montecarlo"][label] = row = {
             "success_rate": e["success_rate"], "diverged": e["diverged"],
             "settled_rate": e["settled_rate"], "j_mean": e["metrics"]["j"]["mean"]}
-        print(f"sim3-uncertain, {a.samples} samples, {label}: {row}")
-    res["figure8_montecarlo"] = _figure8_mc(a.samples)
-    if a.json:
-        with open(a.json, "w", encoding="utf-8") as fh:
-            json.dump(res, fh, indent=1, default=str)
-    return 0
+        print(f"sim3-uncertain, {samples} samples, {label}: {row}")
 
 
 def _figure8_mc(n: int) -> dict:
     from adaptquad.kernels import names as K
     from adaptquad.scenario import load_scenario
-    from adaptquad.simulate import simulate
+    from adaptquad.simulate import simulate, simulate_batch
     from adaptquad.uncertainty import sample_rows
 
     sc = load_scenario("figure8").replace(**{
@@ -136,8 +135,6 @@ def _figure8_mc(n: int) -> dict:
         "uncertainty.b": "uniform(0.9, 1.1)", "uncertainty.roll_deg": "uniform(-5.0, 5.0)",
         "uncertainty.pitch_deg": "uniform(-5.0, 5.0)", "uncertainty.yaw_deg": "uniform(-5.0, 5.0)",
         "uncertainty.seed": 0})
-    from adaptquad.simulate import simulate_batch
-
     P, _ = sample_rows(sc, np.arange(n), 0)
     S = simulate_batch(P, sc)
     ok = np.array(S.status) == "ok"

@@ -371,7 +371,7 @@ def fly_rotorpy_closed_loop(sc, t_final: float | None = None, rtol: float = 1e-1
     """
     from scipy.integrate import solve_ivp
 
-    from .reference_model import ReferenceModel
+    from .reference_model import ReferenceModel, signed_rotor_sum
 
     if sc.disturbance.enabled or sc.observer.enabled:
         raise ValueError("RotorPy closed loop: set disturbance.enabled and observer.enabled "
@@ -406,12 +406,9 @@ def fly_rotorpy_closed_loop(sc, t_final: float | None = None, rtol: float = 1e-1
         psi_prev = x[5]
         ref = rm.reference(t)
         v = np.asarray(ctrl.command(t, x, xc, ref, omega_r), dtype=float)
-        u = np.array([v[0] / (math.cos(x[3]) * math.cos(x[4])), v[1], v[2], v[3]])
-        w2 = rm.Minv @ u
-        wc = np.sign(w2) * np.sqrt(np.abs(w2))
-        sat = bool(rm.limits and np.any((wc > rm.wmax) | (wc < rm.wmin)))
-        w = np.clip(wc, rm.wmin, rm.wmax) if rm.limits else wc
-        omega_r = -w[0] + w[1] - w[2] + w[3]
+        _, _, _, w, sat = rm.allocate(v, x)  # the reference model's u1, eq. 5 and limits
+        sat = sat and rm.limits
+        omega_r = signed_rotor_sum(w)
         out_t.append(t)
         out_x.append(x)
         out_w.append(w)

@@ -524,10 +524,7 @@ class Plant:
         object.__setattr__(self, "tau_m_s", tau)
         for name in ("drag_linear_N_s_m", "wind_m_s", "turbulence_sigma_m_s",
                      "turbulence_length_m"):
-            v = getattr(self, name)
-            if not isinstance(v, list | tuple) or len(v) != 3:
-                raise ConfigError(f"plant.{name}", v, "must be a list of 3 numbers [x, y, z]")
-            object.__setattr__(self, name, tuple(check_finite(f"plant.{name}", x) for x in v))
+            object.__setattr__(self, name, _vec3(f"plant.{name}", getattr(self, name)))
         if any(k < 0 for k in self.drag_linear_N_s_m):
             raise ConfigError("plant.drag_linear_N_s_m", list(self.drag_linear_N_s_m),
                               "must be >= 0")
