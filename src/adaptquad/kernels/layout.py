@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numba
 from llvmlite import ir
 from numba.core import types
-from numba.extending import intrinsic
+from numba.extending import intrinsic, register_jitable
 
 W = 8  # lanes per block (one zmm of float64; 4 and 16 measured slower)
 MAX_SCHEDULE = 8  # parameter steps per flight (Sim 1 uses 3)
@@ -356,7 +356,10 @@ STATUS_REASONS = {
 }
 
 
-@numba.njit(**_INL)
+# compiled inside each driver, never cached on its own: P0 and W are baked in, and numba keys its
+# cache of a function on this file's source, not on the values of its globals (a cached copy
+# outlived a change of P0 made elsewhere and loaded parameters into the state rows)
+@register_jitable(fastmath=False, error_model="numpy")
 def load_params(B, ln, p, n):
     """Parameter row ``p`` (n values) into lane ``ln`` of a block buffer."""
     for j in range(n):
