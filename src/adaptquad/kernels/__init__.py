@@ -61,7 +61,9 @@ _loaded: dict[str, types.ModuleType] = {}
 # the sources as this process loaded them (hashed now, not when a driver is first asked for: a
 # file edited or upgraded later must not key a driver compiled from the modules in memory)
 _PART_HASH = hashlib.sha256(b"".join((_HERE / f"{n}.py").read_bytes() for n in _PARTS))
-_VARIANT_SRC = {m: (_HERE / f"{m}.py").read_bytes() for m in ("rigid", "tracking")}
+# the variants' sources (the defaults, plant and reference, are among _PARTS)
+_VARIANT_SRC = {m: (_HERE / f"{m}.py").read_bytes()
+                for m in (*PLANTS.values(), *REFERENCES.values()) if m not in _PARTS}
 _TEMPLATE = (_HERE / "driver.py").read_text(encoding="utf-8")
 _CTRL_HASH: dict[str, bytes] = {}
 
