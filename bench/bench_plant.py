@@ -9,6 +9,8 @@ The same 512 sim3 flights (Table 2 row-1 gains, initial roll, pitch and yaw unif
 - ``rigid-body``: the Newton-Euler rigid body, no effects;
 - ``rigid-body, all effects``: rotor lag 0.03 s, linear drag [0.1, 0.1, 0.2] N s/m, rotor drag
   1e-4 N s^2/m, wind [2, 0, 0] m/s;
+- the same with figure8's turbulence and sensors (noise on the 12 rows at every control sample,
+  one control period late);
 - ``figure8``: the built-in 3-D tracking scenario (rigid body, the same effects, the outer loop
   and its command filter, its own gains), 15 s of it.
 
@@ -29,6 +31,12 @@ import statistics
 import time
 
 import numpy as np
+
+# figure8's turbulence and sensors (noise at every control sample, one period late)
+SENSORS = {"plant.turbulence_sigma_m_s": [0.4, 0.4, 0.2],
+           "plant.sensor_position_noise_m": 0.005, "plant.sensor_velocity_noise_m_s": 0.02,
+           "plant.sensor_angle_noise_rad": 0.005, "plant.sensor_rate_noise_rad_s": 0.01,
+           "plant.sensor_delay_samples": 1}
 
 
 def _rows(sc, n, seed=0, spread_deg=15.0):
@@ -60,6 +68,7 @@ def main(argv=None) -> int:
         "paper": sim3,
         "rigid-body": sim3.replace(**{"plant.dynamics": "rigid-body"}),
         "rigid-body, all effects": sim3.replace(**effects),
+        "rigid-body, all effects, turbulence, sensors": sim3.replace(**effects, **SENSORS),
         "figure8 (3-D tracking, all effects)": load_scenario("figure8").replace(
             **{"simulation.duration_s": sim3.simulation.duration_s}),
     }
@@ -91,7 +100,7 @@ def main(argv=None) -> int:
         print(f"{a.flights} sim3 flights x 15 s at 1 ms, {meta['threads']} threads, "
               f"{meta['cpu']}, median of {a.repeats}")
         for label, v in out.items():
-            print(f"  {label:40s} {v['ns_per_flight_step']:7.1f} ns/flight-step  "
+            print(f"  {label:46s} {v['ns_per_flight_step']:7.1f} ns/flight-step  "
                   f"x{v['ratio_to_paper']:.2f}  ({v['ok']} of {a.flights} completed)")
     return 0
 

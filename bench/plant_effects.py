@@ -27,6 +27,8 @@ import math
 
 import numpy as np
 
+SENSORS = {"plant.sensor_position_noise_m": 0.005, "plant.sensor_velocity_noise_m_s": 0.02,
+           "plant.sensor_angle_noise_rad": 0.005, "plant.sensor_rate_noise_rad_s": 0.01}
 EFFECTS = {
     "rotor lag 0.03 s": {"plant.tau_m_s": 0.03},
     "linear drag [0.1, 0.1, 0.2] N s/m": {"plant.drag_linear_N_s_m": [0.1, 0.1, 0.2]},
@@ -36,10 +38,12 @@ EFFECTS = {
     "turbulence sigma [0.4, 0.4, 0.2] m/s (V = 2 m/s, through the linear drag)": {
         "plant.drag_linear_N_s_m": [0.1, 0.1, 0.2], "plant.turbulence_sigma_m_s": [0.4, 0.4, 0.2],
         "plant.turbulence_airspeed_m_s": 2.0},
+    "sensors: noise, one control period late": dict(SENSORS, **{"plant.sensor_delay_samples": 1}),
 }
 CLEAN = {"plant.tau_m_s": 0.0, "plant.drag_linear_N_s_m": [0.0, 0.0, 0.0],
          "plant.drag_rotor_N_s2_m": 0.0, "plant.wind_m_s": [0.0, 0.0, 0.0],
-         "plant.turbulence_sigma_m_s": [0.0, 0.0, 0.0], "plant.turbulence_airspeed_m_s": 0.0}
+         "plant.turbulence_sigma_m_s": [0.0, 0.0, 0.0], "plant.turbulence_airspeed_m_s": 0.0,
+         **{k: 0.0 for k in SENSORS}, "plant.sensor_delay_samples": 0}
 
 
 def _configs(sc):
@@ -114,7 +118,8 @@ def _parts_1_to_3(samples: int, res: dict) -> None:
     for label, sets in (("eq. 6", {}), ("rigid body, all effects", {
             "plant.dynamics": "rigid-body", "plant.tau_m_s": 0.03,
             "plant.drag_linear_N_s_m": [0.1, 0.1, 0.2], "plant.drag_rotor_N_s2_m": 1e-4,
-            "plant.wind_m_s": [2.0, 0.0, 0.0], "plant.turbulence_sigma_m_s": [0.4, 0.4, 0.2]})):
+            "plant.wind_m_s": [2.0, 0.0, 0.0], "plant.turbulence_sigma_m_s": [0.4, 0.4, 0.2],
+            **SENSORS, "plant.sensor_delay_samples": 1})):
         g = mc.summarise(mc.run_study(unc.replace(**sets), samples))["gain_sets"]
         e = next(iter(g.values()))
         res["montecarlo"][label] = row = {

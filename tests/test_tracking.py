@@ -63,10 +63,10 @@ def test_figure8_is_tracked():
     after = r.t > sc.trajectory.period_s  # after the first lap (it starts at rest)
     rms = math.sqrt(np.mean(err[after] ** 2))
     # the figure is 4 m wide, flown at up to 1.05 m/s in a 2 m/s wind with turbulence, rotor
-    # lag and drag (measured 0.045 m; without the outer loop's integral 0.18 m: the wind's
-    # steady force)
+    # lag, drag and noisy sensors one period late (measured 0.043 m, 0.045 m with perfect
+    # sensors; without the outer loop's integral 0.18 m: the wind's steady force)
     assert rms < 0.08, rms
-    assert np.max(np.abs(r.states[:, 3:5])) < math.radians(20)  # (measured 14.0 deg)
+    assert np.max(np.abs(r.states[:, 3:5])) < math.radians(20)  # (measured 14.1 deg)
 
 
 def test_waypoints_are_reached():

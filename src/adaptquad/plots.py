@@ -62,7 +62,11 @@ def plot_tracking(result, fig: Figure | None = None) -> Figure:
     fig, axes = _grid(fig, 2, 2)
     q = result.outputs * _OUT_SCALE
     qd = result.reference * _OUT_SCALE
+    meas = getattr(result, "measured", None)  # sensors: what the controller saw
     for i, ax in enumerate(axes):
+        if meas is not None:
+            ax.plot(result.t, meas[:, 2 + i] * _OUT_SCALE[i], "C1", lw=0.5, alpha=0.6,
+                    label="measured")
         ax.plot(result.t, qd[:, i], "k--", lw=1.2, label="reference")
         ax.plot(result.t, q[:, i], "C0", lw=1.2, label="actual")
         _time_axis(ax, _OUT_LABELS[i])

@@ -49,7 +49,7 @@ RESULT_FILES = ("scenario.toml", "metrics.json", "trajectory.csv", "trajectory.n
 _NPZ_FIELDS = ("t", "states", "estimates", "dhat_bias", "kappa", "chi", "reference",
                "reference_rate", "w_cmd", "w_app", "u_cmd", "u_app", "disturbance",
                "disturbance_estimate", "true_params", "s", "lyapunov", "saturated",
-               "position_reference")
+               "position_reference", "measured")
 
 _OUT = ("z", "phi", "theta", "psi")
 _OUT_UNIT = ("m", "rad", "rad", "rad")
@@ -165,6 +165,12 @@ def _write_csv(path: Path, result) -> None:
     cols = trajectory_columns()
     if getattr(result, "position_reference", None) is not None:  # 3-D tracking's p_d
         cols += [(f"{a}_ref_m", "position_reference", i) for i, a in enumerate("xyz")]
+    if getattr(result, "measured", None) is not None:  # what the controller saw (sensors)
+        names = ["x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "phi_dot",
+                 "theta_dot", "psi_dot"]
+        units = ["m"] * 3 + ["rad"] * 3 + ["m_s"] * 3 + ["rad_s"] * 3
+        cols += [(f"{n}_meas_{u}", "measured", i)
+                 for i, (n, u) in enumerate(zip(names, units, strict=True))]
     data = []
     for _, attr, i in cols:
         a = np.asarray(getattr(result, attr))

@@ -476,7 +476,12 @@ class Plant:
     rigid body. ``tau_m_s``: first-order rotor lag (0: none); ``drag_linear_N_s_m``: linear drag
     along the body axes [x, y, z]; ``drag_rotor_N_s2_m``: rotor-induced drag (force in the rotor
     plane per m/s of air speed and per rad/s of summed rotor speed); ``wind_m_s``: a constant
-    wind (world frame), acting through the drag.
+    wind (world frame), acting through the drag; ``turbulence_*``: Dryden gusts.
+    Sensors (``sensor_*``): the controller, the observer and the outer loop see the 12 rows
+    [x, y, z, phi, theta, psi, and their rates] plus a bias (per row group, a 3-vector) and
+    seeded white noise (a standard deviation per group) sampled at each control sample, and
+    ``sensor_delay_samples`` control periods late; the index and the divergence checks keep the
+    truth.
     True-parameter schedule: from schedule_times_s[j] on, a = schedule_factors[j] * a(0).
     """
 
@@ -491,6 +496,37 @@ class Plant:
     turbulence_length_m: tuple = (36.6, 36.6, 5.0)
     turbulence_airspeed_m_s: float = 0.0
     turbulence_seed: int = 0
+    sensor_position_noise_m: float = 0.0
+    sensor_angle_noise_rad: float = 0.0
+    sensor_velocity_noise_m_s: float = 0.0
+    sensor_rate_noise_rad_s: float = 0.0
+    sensor_position_bias_m: tuple = (0.0, 0.0, 0.0)
+    sensor_angle_bias_rad: tuple = (0.0, 0.0, 0.0)
+    sensor_velocity_bias_m_s: tuple = (0.0, 0.0, 0.0)
+    sensor_rate_bias_rad_s: tuple = (0.0, 0.0, 0.0)
+    sensor_delay_samples: int = 0
+    sensor_seed: int = 0
+
+    # the sensor fields of each row group, in the order of the 12 rows (3 rows each)
+    SENSOR_GROUPS = (("sensor_position_noise_m", "sensor_position_bias_m"),
+                     ("sensor_angle_noise_rad", "sensor_angle_bias_rad"),
+                     ("sensor_velocity_noise_m_s", "sensor_velocity_bias_m_s"),
+                     ("sensor_rate_noise_rad_s", "sensor_rate_bias_rad_s"))
+
+    @property
+    def sensors_on(self) -> bool:
+        """Whether the controller sees anything but the true state."""
+        return (any(getattr(self, n) != 0 for n, _ in self.SENSOR_GROUPS)
+                or any(any(getattr(self, b)) for _, b in self.SENSOR_GROUPS)
+                or self.sensor_delay_samples > 0)
+
+    def sensor_rows(self) -> tuple[list[float], list[float]]:
+        """(standard deviations, biases) of the 12 measured rows."""
+        std, bias = [], []
+        for n, b in self.SENSOR_GROUPS:
+            std += [getattr(self, n)] * 3
+            bias += list(getattr(self, b))
+        return std, bias
 
     @property
     def airspeed(self) -> float:
@@ -512,6 +548,13 @@ class Plant:
             on.append("wind_m_s")
         if any(self.turbulence_sigma_m_s):
             on.append("turbulence_sigma_m_s")
+        for n, b in self.SENSOR_GROUPS:
+            if getattr(self, n) != 0:
+                on.append(n)
+            if any(getattr(self, b)):
+                on.append(b)
+        if self.sensor_delay_samples > 0:
+            on.append("sensor_delay_samples")
         return on
 
     def __post_init__(self):
@@ -545,6 +588,18 @@ class Plant:
         seed = self.turbulence_seed
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ConfigError("plant.turbulence_seed", seed, "must be an integer >= 0")
+        from .kernels.rigid import MAX_SENSOR_DELAY
+
+        for n, b in self.SENSOR_GROUPS:
+            sd = check_finite(f"plant.{n}", getattr(self, n))
+            if sd < 0:
+                raise ConfigError(f"plant.{n}", sd, "must be >= 0 (a standard deviation)")
+            object.__setattr__(self, n, sd)
+            object.__setattr__(self, b, _vec3(f"plant.{b}", getattr(self, b)))
+        for name, hi in (("sensor_delay_samples", MAX_SENSOR_DELAY), ("sensor_seed", 2 ** 53 - 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= hi:
+                raise ConfigError(f"plant.{name}", v, f"must be an integer in [0, {hi}]")
         if any(self.turbulence_sigma_m_s) and self.airspeed <= 0:
             raise ConfigError("plant.turbulence_airspeed_m_s", va,
                               "turbulence needs an airspeed > 0: set it, or a wind_m_s")
@@ -552,7 +607,7 @@ class Plant:
             f = self.effects[0]
             raise ConfigError(f"plant.{f}", getattr(self, f),
                               'needs plant.dynamics = "rigid-body" (eq. 6 has no rotor lag, '
-                              "drag or wind)")
+                              "drag, wind or sensors)")
 
         times = self.schedule_times_s
         facs = self.schedule_factors

@@ -128,6 +128,12 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[KR.P_DRAG_ROTOR] = pl.drag_rotor_N_s2_m
     P[KR.P_WIND:KR.P_WIND + 3] = pl.wind_m_s
     _fill_turbulence(P, sc, dt)
+    std, bias = pl.sensor_rows()
+    P[KR.P_SENS_ON] = 1.0 if pl.sensors_on else 0.0
+    P[KR.P_SENS_STD:KR.P_SENS_STD + 12] = std
+    P[KR.P_SENS_BIAS:KR.P_SENS_BIAS + 12] = bias
+    P[KR.P_SENS_DELAY] = pl.sensor_delay_samples
+    P[KR.P_SENS_SEED] = pl.sensor_seed
     _fill_trajectory(P, sc)
     return P
 
@@ -358,6 +364,7 @@ class SimResult:
     control_period_s: float = 1e-3
     controller_states: np.ndarray | None = None  # (n, n_c) the controller's continuous states
     position_reference: np.ndarray | None = None  # (n, 3) p_d of a [trajectory] (else None)
+    measured: np.ndarray | None = None  # (n, 12) what the controller saw (plant.sensor_*)
     controller_record: dict = field(default_factory=dict)  # its own named record arrays
 
     @property
@@ -481,6 +488,7 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
         true_params=ch(K.R_A_TRUE).copy(),
         controller_states=y[:, K.N_Y_COMMON:].copy(),
         position_reference=(ch(KT.R_POS_REF, 3).copy() if sc.trajectory.enabled else None),
+        measured=ch(KR.R_Y_MEAS, 12).copy() if sc.plant.sensors_on else None,
         **ctrl.results(y, r, P),
         saturated=r[:, K.R_SAT] > 0.5,
         summary=Summary(S),

@@ -408,7 +408,39 @@ def sample_rows(sc, ids, seed: int | None = None, stream: int = STREAM_STUDY,
     P = np.tile(base, (ids.size, 1))
     values = draw(sc.uncertainty, seed, ids, stream)
     apply_draws(P, sc, values)
+    _own_realisations(P, sc, seed, stream, ids)
     return P, values
+
+
+SEED_SENSORS, SEED_TURBULENCE = 0, 1  # the ``what`` of :func:`sample_seed`
+
+
+def sample_seed(base: int, seed: int, stream: int, sample: int, what: int) -> int:
+    """The seed of a random signal ``what`` (``SEED_SENSORS``, ``SEED_TURBULENCE``) in
+    Monte-Carlo sample ``sample``: a hash of the scenario's seed of that signal (``base``), the
+    study's seed, its stream and the sample, below 2^53 (a kernel parameter holds it exactly)."""
+    st = np.random.SeedSequence([base, seed, stream, sample, what]).generate_state(1, np.uint64)
+    return int(st[0] >> np.uint64(11))
+
+
+def _own_realisations(P: np.ndarray, sc, seed: int, stream: int, ids: np.ndarray) -> None:
+    """Each sample its own sensor noise and its own gusts (the rigid body's random signals):
+    the seeds of :func:`sample_seed`, so a sample flies the same signals in any study of the
+    same seed and stream (common random numbers in tuning)."""
+    from .kernels import rigid as KR
+    from .simulate import dryden_sines
+
+    pl = sc.plant
+    if pl.sensors_on:
+        P[:, KR.P_SENS_SEED] = [sample_seed(pl.sensor_seed, seed, stream, int(i), SEED_SENSORS)
+                                for i in ids]
+    if any(pl.turbulence_sigma_m_s):
+        n = 3 * KR.N_GUST
+        for row, i in zip(P, ids, strict=True):
+            ts = sample_seed(pl.turbulence_seed, seed, stream, int(i), SEED_TURBULENCE)
+            ph = dryden_sines(pl.turbulence_sigma_m_s, pl.turbulence_length_m, pl.airspeed, ts)[2]
+            row[KR.P_GUST_S0:KR.P_GUST_S0 + n] = np.sin(ph).ravel()
+            row[KR.P_GUST_C0:KR.P_GUST_C0 + n] = np.cos(ph).ravel()
 
 
 def value_columns(unc: Uncertainty) -> list[tuple[str, str, int | None]]:

@@ -8,10 +8,12 @@ is keyed by the sources of every part (the copy's name carries their hash). Do n
 directly.
 
 Per step: the schedule and the disturbance at t, t + dt/2, t + dt (parts ``plant``,
-``disturbance``); at a control sample: the reference, the controller's command, the observer's
-estimate and the composite control, the rotor commands and limits, the index's terms; then the
-four RK4 stages, each the derivative of the plant, the controller's states and the observer;
-then the controller's post-step (projection), the exosystem's exact step and the divergence check.
+``disturbance``); at a control sample: the plant's measurement (a plant variant's sensors: the
+controller sees it, the index the truth), the reference, the controller's command, the
+observer's estimate and the composite control, the rotor commands and limits, the index's
+terms; then the four RK4 stages, each the derivative of the plant, the controller's states and
+the observer; then the controller's post-step (projection), the exosystem's exact step and the
+divergence check.
 Every per-step computation is a loop over the W lanes that calls a part's ``inline="always"``
 function of one lane, with compile-time row offsets and one base pointer, so that LLVM's loop
 vectoriser packs lanes into SIMD registers: the accessors are intrinsics (no calls in the loop),
@@ -84,6 +86,15 @@ _INL = {**_JIT, "inline": "always"}
 # One lane: the parts in order
 # ------------------------------------------------------------------------------------------------
 @njit(**_INL)
+def _sync_stage(B, ln):
+    """yt = y of one lane: the rows RK4 integrates (N_Y, then the variants' EXT0..EXT1)."""
+    for i in range(N_Y):
+        put(B, YT + i, ln, get(B, Y + i, ln))
+    for i in range(EXT0, EXT1):
+        put(B, YT + i, ln, get(B, Y + i, ln))
+
+
+@njit(**_INL)
 def _reset(B, ln):
     """Initial state of every part (also the reset of a finished lane)."""
     plant.reset(B, ln)
@@ -91,10 +102,7 @@ def _reset(B, ln):
     C.reset(B, ln)
     observer.reset(B, ln)
     disturbance.init(B, ln)
-    for i in range(N_Y):
-        put(B, YT + i, ln, get(B, Y + i, ln))
-    for i in range(EXT0, EXT1):
-        put(B, YT + i, ln, get(B, Y + i, ln))
+    _sync_stage(B, ln)
     index.clear_status(B, ln)
 
 
@@ -106,10 +114,7 @@ def _init_lane(B, ln):
     observer.init(B, ln)
     disturbance.init(B, ln)
     index.init(B, ln)
-    for i in range(N_Y):
-        put(B, YT + i, ln, get(B, Y + i, ln))
-    for i in range(EXT0, EXT1):
-        put(B, YT + i, ln, get(B, Y + i, ln))
+    _sync_stage(B, ln)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -141,6 +146,9 @@ def _deriv_lanes(B, dense, m1_used):
     for ln in range(_lanes(B)):
         d0, d1, d2, d3 = disturbance.current(B, ln)
         plant.deriv(B, ln, d0, d1, d2, d3)
+        # the rest integrate on the held measurement (the stage's YT rows 0..11 are rewritten
+        # by the stage update before anything reads them again: nothing to put back)
+        plant.sense_in(B, ln, YT, False)
         qd, qd1, qd2 = reference.desired(B, ln)
         reference.deriv(B, ln)
         C.deriv(B, ln, qd, qd1, qd2)
@@ -152,6 +160,8 @@ def _deriv_lanes(B, dense, m1_used):
 def _ctrl_lanes(B, t, tc, dense):
     """A control sample of every lane: command, composite control, rotors, index terms."""
     for ln in range(_lanes(B)):
+        plant.measure(B, ln)
+        plant.sense_in(B, ln, Y, True)  # the controller sees the measurement (sensors)
         reference.sample(B, ln)
         qd, qd1, qd2 = reference.desired(B, ln)
         v = C.command(B, ln, qd, qd1, qd2)
@@ -159,6 +169,7 @@ def _ctrl_lanes(B, t, tc, dense):
         v0, v1, v2, v3 = observer.composite(B, ln, v, dh, C.estimate(B, ln, Y))
         w2, wc, sat = plant.actuate(B, ln, v0, v1, v2, v3)
         C.after_sample(B, ln, sat)
+        plant.sense_out(B, ln)  # the index scores the truth
         index.sample(B, ln, t, tc, w2, wc, sat, qd)
         reference.hold(B, ln, qd, qd1)
 
@@ -195,6 +206,22 @@ def _stage_rows(B, h, first, lo, hi):
 
 
 @register_jitable(**_CONST)
+def _combine_rows(B, h6, lo, hi):
+    """After the last stage, rows lo..hi-1: y = y + h6 (k1 + 2 k2 + 2 k3 + k4)."""
+    for i in range(lo, hi):
+        for ln in range(_lanes(B)):
+            put(B, Y + i, ln, get(B, Y + i, ln) + h6 * (get(B, ACC + i, ln) + get(B, DY + i, ln)))
+
+
+@register_jitable(**_CONST)
+def _sync_rows(B, lo, hi):
+    """yt = y, rows lo..hi-1 of every lane."""
+    for i in range(lo, hi):
+        for ln in range(_lanes(B)):
+            put(B, YT + i, ln, get(B, Y + i, ln))
+
+
+@register_jitable(**_CONST)
 def _stage_lanes(B, h, first):
     """After a stage: acc (+)= c k; yt = y + h k."""
     _stage_rows(B, h, first, 0, N_Y)
@@ -206,28 +233,20 @@ def _stage_lanes(B, h, first):
 @njit(**_JIT)
 def _combine_lanes(B, h6, dense):
     """y = y + h6 (k1 + 2 k2 + 2 k3 + k4), the parts' post-step, yt = y."""
-    for i in range(N_Y):
-        for ln in range(_lanes(B)):
-            put(B, Y + i, ln, get(B, Y + i, ln) + h6 * (get(B, ACC + i, ln) + get(B, DY + i, ln)))
+    _combine_rows(B, h6, 0, N_Y)
     if N_EXT > 0:
-        for i in range(EXT0, EXT1):
-            for ln in range(_lanes(B)):
-                put(B, Y + i, ln,
-                    get(B, Y + i, ln) + h6 * (get(B, ACC + i, ln) + get(B, DY + i, ln)))
-        for ln in range(_lanes(B)):
-            plant.after_step(B, ln)  # (e.g. the rigid body's Euler rows of its quaternion)
+        _combine_rows(B, h6, EXT0, EXT1)
+    for ln in range(_lanes(B)):
+        plant.after_step(B, ln)  # (e.g. the rigid body's Euler rows of its quaternion)
     for ln in range(_lanes(B)):
         C.after_step(B, ln)
     for ln in range(_lanes(B)):
         disturbance.advance(B, ln, dense)
     for ln in range(_lanes(B)):
         index.status(B, ln, C.status(B, ln), N_Y)
-    for i in range(N_Y):
-        for ln in range(_lanes(B)):
-            put(B, YT + i, ln, get(B, Y + i, ln))
-    for i in range(EXT0, EXT1):
-        for ln in range(_lanes(B)):
-            put(B, YT + i, ln, get(B, Y + i, ln))
+    _sync_rows(B, 0, N_Y)
+    if N_EXT > 0:
+        _sync_rows(B, EXT0, EXT1)
 
 
 # ------------------------------------------------------------------------------------------------

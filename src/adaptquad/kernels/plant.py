@@ -294,6 +294,22 @@ def after_step(B, ln):
     """After each RK4 step: nothing (eq. 6 integrates its 12 states directly)."""
 
 
+# sensors (the rigid body's, :func:`.rigid.measure`): eq. 6's controller sees the true state
+@njit(**_INL)
+def measure(B, ln):
+    """At a control sample: nothing."""
+
+
+@njit(**_INL)
+def sense_in(B, ln, base, save):
+    """The controller's view of rows ``base``: the truth."""
+
+
+@njit(**_INL)
+def sense_out(B, ln):
+    """Nothing to put back."""
+
+
 @njit(**_INL)
 def prepare(B, ln):
     """Once per step: the inverses of the true parameters."""

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .layout import DY, YT, Y, ext_states, fmax, fmin, get, par, part_layout, put
@@ -73,7 +74,9 @@ from .plant import record as _paper_record
 from .plant import reset as _paper_reset
 
 N_GUST = 8  # sines per axis of the turbulence
-PAR, _, SCR, _, _ = part_layout(
+MAX_SENSOR_DELAY = 8  # control periods a measurement may be late
+_NSLOT = MAX_SENSOR_DELAY + 1  # the measurements kept (a ring of slots of 12 rows)
+PAR, _, SCR, _, REC = part_layout(
     "rigid",
     params=[
         ("tau_m", 1, "s", "rotor time constant (0: rotors follow their commands at once)"),
@@ -86,12 +89,23 @@ PAR, _, SCR, _, _ = part_layout(
         ("gust_sd", 3 * N_GUST, "-", "sin(omega_k dt)"),
         ("gust_s0", 3 * N_GUST, "-", "sin of each sine's phase at t = 0"),
         ("gust_c0", 3 * N_GUST, "-", "cos of it"),
+        ("sens_on", 1, "bool", "the controller sees measurements (noise, bias, delay)"),
+        ("sens_std", 12, "SI", "white-noise standard deviation of each of the 12 rows"),
+        ("sens_bias", 12, "SI", "bias of each of the 12 rows"),
+        ("sens_delay", 1, "samples", "measurement delay in whole control periods"),
+        ("sens_seed", 1, "-", "the noise's seed (an integer below 2^53)"),
     ],
     scratch=[
         ("gust_s", 3 * N_GUST, "-", "sin(omega_k t + phase_k) at the step's start"),
         ("gust_c", 3 * N_GUST, "-", "cos of it"),
         ("gust", 3, "m/s", "turbulent wind velocity over the step (held)"),
+        ("sens_k", 1, "-", "control samples measured so far"),
+        ("sens_ring", 12 * _NSLOT, "SI", "the last measurements, slot k mod (MAX_DELAY + 1)"),
+        ("sens_meas", 12, "SI", "the measurement the controller sees (held over the period)"),
+        ("sens_trig", 6, "-", "cos phi, cos theta, sin phi, sin theta, cos psi, sin psi of it"),
+        ("sens_save", 18, "SI", "the true 12 rows and their trig, while the controller runs"),
     ],
+    record=[("y_meas", 12, "SI", "the measured 12 rows the controller saw (sensors on)")],
 )
 P_TAU_M, P_DRAG_LIN, P_DRAG_ROTOR, P_WIND = (PAR["tau_m"], PAR["drag_lin"], PAR["drag_rotor"],
                                              PAR["wind"])
@@ -99,6 +113,11 @@ P_GUST_ON, P_GUST_AMP, P_GUST_CD, P_GUST_SD = (PAR["gust_on"], PAR["gust_amp"], 
                                                PAR["gust_sd"])
 P_GUST_S0, P_GUST_C0 = PAR["gust_s0"], PAR["gust_c0"]
 _GS, _GC, _GUST = SCR["gust_s"], SCR["gust_c"], SCR["gust"]
+P_SENS_ON, P_SENS_STD, P_SENS_BIAS = PAR["sens_on"], PAR["sens_std"], PAR["sens_bias"]
+P_SENS_DELAY, P_SENS_SEED = PAR["sens_delay"], PAR["sens_seed"]
+_SK, _SRING, _SMEAS, _STRIG, _SSAVE = (SCR["sens_k"], SCR["sens_ring"], SCR["sens_meas"],
+                                       SCR["sens_trig"], SCR["sens_save"])
+R_Y_MEAS = REC["y_meas"]
 EXT = ext_states(
     "rigid",
     [
@@ -165,6 +184,109 @@ def _euler(B, ln, base, psi_ref):
     put(B, base + 10, ln, cphi * q - sphi * r)
     put(B, base + 11, ln, a)  # psi_dot = (s_phi q + c_phi r) / cos(theta)
     return cphi, cth, sphi, sth, cpsi, spsi
+
+
+# ------------------------------------------------------------------------------------------------
+# Sensors: what the controller sees (docs/plant.md)
+# ------------------------------------------------------------------------------------------------
+# Counter-based normal deviates: the noise of row i at control sample k depends only on the seed,
+# k and i (no generator state: the same in any lane, block or worker). splitmix64's finaliser
+# (Steele, Lea and Flood 2014) hashes the counters; Box-Muller turns two hashes into two normals.
+_U30, _U27, _U31, _U11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+_MIX1, _MIX2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_U1, _U16 = np.uint64(1), np.uint64(16)
+_2M53 = 2.0 ** -53
+
+
+@njit(**_INL)
+def _mix(x):
+    """splitmix64's finaliser of a uint64 (a bijection; wraps mod 2^64)."""
+    x = (x ^ (x >> _U30)) * _MIX1
+    x = (x ^ (x >> _U27)) * _MIX2
+    return x ^ (x >> _U31)
+
+
+@njit(**_INL)
+def sensor_normals(seed, k, j):
+    """The j-th pair (j = 0..5: rows 2j, 2j + 1) of standard normal deviates of control sample
+    k for ``seed`` (integers >= 0): Box-Muller of two hashes of (seed, 16 k + 2 j (+ 1))."""
+    s = _mix(np.uint64(seed) * _GOLDEN + _U1)
+    c = np.uint64(k) * _U16 + np.uint64(2 * j)
+    h1 = _mix(s ^ _mix(c))
+    h2 = _mix(s ^ _mix(c + _U1))
+    u1 = (float(h1 >> _U11) + 1.0) * _2M53  # (0, 1]
+    u2 = float(h2 >> _U11) * _2M53  # [0, 1)
+    r = math.sqrt(-2.0 * math.log(u1))
+    return r * math.cos(_TWO_PI * u2), r * math.sin(_TWO_PI * u2)
+
+
+@njit(**_INL)
+def measure(B, ln):
+    """At a control sample, before the controller: measure the 12 true rows (+ bias + white
+    noise) into the ring, and make the measurement of ``sens_delay`` samples ago (of sample 0
+    while there is none that old) the one the controller sees until the next sample."""
+    if par(B, P_SENS_ON, ln) == 0.0:
+        return
+    k = int(get(B, _SK, ln))
+    put(B, _SK, ln, k + 1)
+    seed = int(par(B, P_SENS_SEED, ln))
+    slot = _SRING + 12 * (k % _NSLOT)
+    for j in range(6):
+        n0, n1 = sensor_normals(seed, k, j)
+        i = 2 * j
+        put(B, slot + i, ln, get(B, Y + i, ln) + par(B, P_SENS_BIAS + i, ln)
+            + par(B, P_SENS_STD + i, ln) * n0)
+        put(B, slot + i + 1, ln, get(B, Y + i + 1, ln) + par(B, P_SENS_BIAS + i + 1, ln)
+            + par(B, P_SENS_STD + i + 1, ln) * n1)
+    kd = max(k - int(par(B, P_SENS_DELAY, ln)), 0)
+    src = _SRING + 12 * (kd % _NSLOT)
+    _copy(B, ln, _SMEAS, src, 12)
+    phi = get(B, _SMEAS + 3, ln)
+    theta = get(B, _SMEAS + 4, ln)
+    psi = get(B, _SMEAS + 5, ln)
+    put(B, _STRIG, ln, math.cos(phi))
+    put(B, _STRIG + 1, ln, math.cos(theta))
+    put(B, _STRIG + 2, ln, math.sin(phi))
+    put(B, _STRIG + 3, ln, math.sin(theta))
+    put(B, _STRIG + 4, ln, math.cos(psi))
+    put(B, _STRIG + 5, ln, math.sin(psi))
+
+
+# the trig scratch's six rows (cos phi, cos theta, sin phi, sin theta, cos psi, sin psi) are
+# consecutive: copied as one block
+if (_CTH, _SPHI, _STH, _CPSI, _SPSI) != tuple(_CPHI + i for i in range(1, 6)):
+    raise RuntimeError("plant.py's trig scratch rows are no longer consecutive")
+
+
+@njit(**_INL)
+def _copy(B, ln, dst, src, n):
+    """Rows src .. src + n - 1 of lane ln into rows dst .. dst + n - 1."""
+    for i in range(n):
+        put(B, dst + i, ln, get(B, src + i, ln))
+
+
+@njit(**_INL)
+def sense_in(B, ln, base, save):
+    """The controller's view: the held measurement into rows ``base`` + 0..11 (Y at a sample, YT
+    in a stage, after the plant's derivative) and its cosines and sines into the trig scratch;
+    with ``save``, the true rows and trig first (:func:`sense_out` puts them back)."""
+    if par(B, P_SENS_ON, ln) == 0.0:
+        return
+    if save:
+        _copy(B, ln, _SSAVE, base, 12)
+        _copy(B, ln, _SSAVE + 12, _CPHI, 6)
+    _copy(B, ln, base, _SMEAS, 12)
+    _copy(B, ln, _CPHI, _STRIG, 6)
+
+
+@njit(**_INL)
+def sense_out(B, ln):
+    """After the control sample's controller, before the index: the true rows Y and trig back."""
+    if par(B, P_SENS_ON, ln) == 0.0:
+        return
+    _copy(B, ln, Y, _SSAVE, 12)
+    _copy(B, ln, _CPHI, _SSAVE + 12, 6)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -335,6 +457,7 @@ def _reset_ext(B, ln):
         put(B, _GC + i, ln, par(B, P_GUST_C0 + i, ln))
     for a in range(3):
         put(B, _GUST + a, ln, 0.0)
+    put(B, _SK, ln, 0.0)
 
 
 @njit(**_INL)
@@ -364,3 +487,6 @@ def record(B, ln, row):
         for i in range(4):
             row[R_W_APP + i] = w[i]
             row[R_U_APP + i] = u[i]
+    if par(B, P_SENS_ON, ln) != 0.0:
+        for i in range(12):
+            row[R_Y_MEAS + i] = get(B, _SMEAS + i, ln)
