@@ -1,10 +1,11 @@
 """The kernel of two source trees side by side: alternating subprocesses, median of medians.
 
-    python bench/kernel_ab.py OLD_SRC NEW_SRC [--pairs 6]
+    python bench/kernel_ab.py OLD_SRC NEW_SRC [--pairs 6] [--dynamics rigid-body]
 
 OLD_SRC / NEW_SRC are ``src`` folders (e.g. of a ``git clone`` at the previous release). Each
 subprocess times ``fly_batch`` on 512 sim3 flights (15 s at 1 ms, gains uniform in [0.1, 5]^3,
-seed 0) after a warm call: 5 repeats, median. Old and new alternate, so drifting load hits both.
+seed 0; on eq. 6, or on the plant variant ``--dynamics`` names) after a warm call: 5 repeats,
+median. Old and new alternate, so drifting load hits both.
 """
 
 from __future__ import annotations
@@ -19,12 +20,20 @@ CHILD = """
 import time, statistics, numpy as np
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, set_gains
+import sys
+sc = load_scenario("sim3")
+if sys.argv[1] != "paper":  # a plant variant (a tree with adaptquad.simulate.driver_of)
+    from adaptquad.simulate import driver_of
+    sc = sc.replace(**{"plant.dynamics": sys.argv[1]})
+    key = driver_of(sc)
+else:
+    key = "adaptive"
 try:  # the parts-and-driver kernel (one compiled driver per controller)
     from adaptquad.kernels import kernel
-    empty_outputs, fly_batch = kernel().empty_outputs, kernel().fly_batch
+    empty_outputs, fly_batch = kernel(key).empty_outputs, kernel(key).fly_batch
 except ImportError:  # the single-file kernel before it
     from adaptquad.kernels.flight import empty_outputs, fly_batch
-P = np.tile(build_params(load_scenario("sim3")), (512, 1))
+P = np.tile(build_params(sc), (512, 1))
 set_gains(P, ["lambda", "gamma1", "k_d"], np.random.default_rng(0).uniform(0.1, 5, (512, 3)))
 S, R = empty_outputs(512, 0); fly_batch(P, 1e-3, 1, 15000, 1, S, R)
 ts = []
@@ -40,12 +49,14 @@ def main(argv=None) -> int:
     ap.add_argument("old")
     ap.add_argument("new")
     ap.add_argument("--pairs", type=int, default=6)
+    ap.add_argument("--dynamics", default="paper",
+                    help='plant.dynamics of the flights (default "paper"; e.g. "rigid-body")')
     a = ap.parse_args(argv)
     times: dict[str, list[float]] = {"old": [], "new": []}
     for _ in range(a.pairs):
         for label, src in (("old", a.old), ("new", a.new)):
             env = {**os.environ, "PYTHONPATH": os.path.abspath(src)}
-            out = subprocess.run([sys.executable, "-c", CHILD], env=env, check=True,
+            out = subprocess.run([sys.executable, "-c", CHILD, a.dynamics], env=env, check=True,
                                  capture_output=True, text=True, cwd="/").stdout
             times[label].append(float(out.split()[-1]))
     steps = 512 * 15000
