@@ -51,6 +51,10 @@ _NPZ_FIELDS = ("t", "states", "estimates", "dhat_bias", "kappa", "chi", "referen
                "disturbance_estimate", "true_params", "s", "lyapunov", "saturated",
                "position_reference", "measured")
 
+# the 12 state rows: (name, unit) of their trajectory.csv columns
+_STATE = (("x", "m"), ("y", "m"), ("z", "m"), ("phi", "rad"), ("theta", "rad"), ("psi", "rad"),
+          ("vx", "m_s"), ("vy", "m_s"), ("vz", "m_s"), ("phi_dot", "rad_s"),
+          ("theta_dot", "rad_s"), ("psi_dot", "rad_s"))
 _OUT = ("z", "phi", "theta", "psi")
 _OUT_UNIT = ("m", "rad", "rad", "rad")
 
@@ -58,9 +62,7 @@ _OUT_UNIT = ("m", "rad", "rad", "rad")
 def trajectory_columns() -> list[tuple[str, str, int]]:
     """(column name with unit, SimResult attribute, column index) of ``trajectory.csv``."""
     cols: list[tuple[str, str, int]] = [("t_s", "t", -1)]
-    state = ["x_m", "y_m", "z_m", "phi_rad", "theta_rad", "psi_rad",
-             "vx_m_s", "vy_m_s", "vz_m_s", "phi_dot_rad_s", "theta_dot_rad_s", "psi_dot_rad_s"]
-    cols += [(n, "states", i) for i, n in enumerate(state)]
+    cols += [(f"{n}_{u}", "states", i) for i, (n, u) in enumerate(_STATE)]
     cols += [(f"{o}_ref_{u}", "reference", i)
              for i, (o, u) in enumerate(zip(_OUT, _OUT_UNIT, strict=True))]
     cols += [(f"w{i + 1}_cmd_rad_s", "w_cmd", i) for i in range(4)]
@@ -166,11 +168,7 @@ def _write_csv(path: Path, result) -> None:
     if getattr(result, "position_reference", None) is not None:  # 3-D tracking's p_d
         cols += [(f"{a}_ref_m", "position_reference", i) for i, a in enumerate("xyz")]
     if getattr(result, "measured", None) is not None:  # what the controller saw (sensors)
-        names = ["x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "phi_dot",
-                 "theta_dot", "psi_dot"]
-        units = ["m"] * 3 + ["rad"] * 3 + ["m_s"] * 3 + ["rad_s"] * 3
-        cols += [(f"{n}_meas_{u}", "measured", i)
-                 for i, (n, u) in enumerate(zip(names, units, strict=True))]
+        cols += [(f"{n}_meas_{u}", "measured", i) for i, (n, u) in enumerate(_STATE)]
     data = []
     for _, attr, i in cols:
         a = np.asarray(getattr(result, attr))

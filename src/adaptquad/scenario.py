@@ -515,10 +515,8 @@ class Plant:
 
     @property
     def sensors_on(self) -> bool:
-        """Whether the controller sees anything but the true state."""
-        return (any(getattr(self, n) != 0 for n, _ in self.SENSOR_GROUPS)
-                or any(any(getattr(self, b)) for _, b in self.SENSOR_GROUPS)
-                or self.sensor_delay_samples > 0)
+        """Whether the controller sees anything but the true state (a sensor effect is on)."""
+        return any(f.startswith("sensor_") for f in self.effects)
 
     def sensor_rows(self) -> tuple[list[float], list[float]]:
         """(standard deviations, biases) of the 12 measured rows."""

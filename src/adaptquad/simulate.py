@@ -158,16 +158,27 @@ def dryden_sines(sigma, length, airspeed: float, seed: int, n: int = KR.N_GUST,
     amplitude_k = sqrt(2 PSD(omega_k) d_omega_k), so the sum's variance, sum A_k^2 / 2, is the
     midpoint rule of the spectrum's integral over the band: 0.991 sigma^2 on each axis with the
     defaults (tests/test_rigid.py). The phases are uniform, drawn from ``seed``."""
-    rng = np.random.default_rng(seed)
-    amp, om, ph = np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n))
+    amp, om = np.zeros((3, n)), np.zeros((3, n))
     for a, axis in enumerate("uvw"):
         wb = airspeed / length[a]
         edges = wb * 10.0 ** np.linspace(decades[0], decades[1], n + 1)
         om[a] = np.sqrt(edges[:-1] * edges[1:])
         amp[a] = np.sqrt(2 * dryden_psd(om[a], sigma[a], length[a], airspeed, axis)
                          * np.diff(edges))
-        ph[a] = rng.uniform(0.0, 2 * math.pi, n)
-    return amp, om, ph
+    return amp, om, gust_phases(seed, n)
+
+
+def gust_phases(seed: int, n: int = KR.N_GUST) -> np.ndarray:
+    """The turbulence's phases (3, n), uniform in [0, 2 pi), drawn from ``seed`` axis by axis."""
+    rng = np.random.default_rng(seed)
+    return np.array([rng.uniform(0.0, 2 * math.pi, n) for _ in range(3)])
+
+
+def put_gust_phases(P: np.ndarray, ph: np.ndarray) -> None:
+    """The rigid body's columns of the phases ``ph`` (3, N_GUST): their sines and cosines."""
+    n = 3 * KR.N_GUST
+    P[..., KR.P_GUST_S0:KR.P_GUST_S0 + n] = np.sin(ph).ravel()
+    P[..., KR.P_GUST_C0:KR.P_GUST_C0 + n] = np.cos(ph).ravel()
 
 
 def _fill_turbulence(P: np.ndarray, sc: Scenario, dt: float) -> None:
@@ -183,8 +194,7 @@ def _fill_turbulence(P: np.ndarray, sc: Scenario, dt: float) -> None:
     P[KR.P_GUST_AMP:KR.P_GUST_AMP + n] = amp.ravel()
     P[KR.P_GUST_CD:KR.P_GUST_CD + n] = np.cos(om * dt).ravel()
     P[KR.P_GUST_SD:KR.P_GUST_SD + n] = np.sin(om * dt).ravel()
-    P[KR.P_GUST_S0:KR.P_GUST_S0 + n] = np.sin(ph).ravel()
-    P[KR.P_GUST_C0:KR.P_GUST_C0 + n] = np.cos(ph).ravel()
+    put_gust_phases(P, ph)
 
 
 def _fill_trajectory(P: np.ndarray, sc: Scenario) -> None:

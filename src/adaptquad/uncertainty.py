@@ -428,19 +428,16 @@ def _own_realisations(P: np.ndarray, sc, seed: int, stream: int, ids: np.ndarray
     the seeds of :func:`sample_seed`, so a sample flies the same signals in any study of the
     same seed and stream (common random numbers in tuning)."""
     from .kernels import rigid as KR
-    from .simulate import dryden_sines
+    from .simulate import gust_phases, put_gust_phases
 
     pl = sc.plant
     if pl.sensors_on:
         P[:, KR.P_SENS_SEED] = [sample_seed(pl.sensor_seed, seed, stream, int(i), SEED_SENSORS)
                                 for i in ids]
-    if any(pl.turbulence_sigma_m_s):
-        n = 3 * KR.N_GUST
+    if any(pl.turbulence_sigma_m_s):  # the same spectrum (amplitudes, frequencies): new phases
         for row, i in zip(P, ids, strict=True):
-            ts = sample_seed(pl.turbulence_seed, seed, stream, int(i), SEED_TURBULENCE)
-            ph = dryden_sines(pl.turbulence_sigma_m_s, pl.turbulence_length_m, pl.airspeed, ts)[2]
-            row[KR.P_GUST_S0:KR.P_GUST_S0 + n] = np.sin(ph).ravel()
-            row[KR.P_GUST_C0:KR.P_GUST_C0 + n] = np.cos(ph).ravel()
+            put_gust_phases(row, gust_phases(
+                sample_seed(pl.turbulence_seed, seed, stream, int(i), SEED_TURBULENCE)))
 
 
 def value_columns(unc: Uncertainty) -> list[tuple[str, str, int | None]]:
