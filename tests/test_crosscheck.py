@@ -369,3 +369,51 @@ def test_paper_controller_flies_rotorpy_like_adaptquad():
     assert np.all(d[3:6] < 5e-9), d  # angles
     assert np.all(d[9:12] < 3e-8), d  # their rates
     assert np.all(d[[0, 1, 6, 7]] < 3e-7), d  # x, y drift (not controlled)
+
+
+@needs_rotorpy
+def test_figure8_tracking_flies_rotorpy_like_adaptquad():
+    """Closed loop in 3-D: figure8's outer loop and command filter (the numpy twin,
+    adaptquad.reference_model.OuterLoop) and the paper's adaptive controller flying RotorPy's
+    vehicle, against the compiled kernel (its ``tracking`` part) flying adaptquad's rigid body:
+    figure8 with what RotorPy does not model switched off (drag, wind, turbulence, sensors, the
+    disturbance, the observer, Jr), its 30 ms rotor lag kept, 3 s from the figure's centre
+    (x sweeps 2.1 m, roll and pitch reach 14 and 15 deg).
+
+    Measured (kernel RK4 at 1 ms, RotorPy DOP853 at rtol 1e-10, control at 1 ms in both):
+    position 1.6e-8 m, angles 2.0e-8 rad, velocity 3.9e-8 m/s, angle rates 4.7e-7 rad/s; with
+    the kernel's step halved to 0.5 ms (same 1 ms control) 1.0e-9, 1.2e-9, 2.4e-9 and 2.9e-8,
+    and at 0.25 ms 1.8e-9 for the rates: 16x per halving, RK4's fourth order, so what is left
+    is the kernel's integration error. The bounds are ~3x the 1 ms figures, and the halving
+    must shrink every state's difference by more than 8x."""
+    from adaptquad.scenario import load_scenario
+    from adaptquad.simulate import simulate
+
+    sc = load_scenario("figure8")
+    off = {f"plant.{f}": 0.0 for f in (
+        "drag_rotor_N_s2_m", "sensor_position_noise_m", "sensor_velocity_noise_m_s",
+        "sensor_angle_noise_rad", "sensor_rate_noise_rad_s")}
+    sc = sc.replace(**off, **{
+        "plant.drag_linear_N_s_m": [0.0] * 3, "plant.wind_m_s": [0.0] * 3,
+        "plant.turbulence_sigma_m_s": [0.0] * 3, "plant.sensor_delay_samples": 0,
+        "observer.enabled": False, "disturbance.enabled": False, "vehicle.Jr": 0.0,
+        "simulation.duration_s": 3.0})
+    assert not sc.plant.sensors_on and sc.plant.tau_m_s == TAU_M
+    out = crosscheck.fly_rotorpy_closed_loop(sc)
+    diffs = []
+    for dt in (1e-3, 5e-4):
+        r = simulate(sc.replace(**{"simulation.dt_s": dt}))
+        assert r.status == "ok"
+        n = min(len(r.t), len(out["t"]))
+        assert n >= 3000
+        np.testing.assert_allclose(r.t[:n], out["t"][:n], rtol=0, atol=1e-12)
+        diffs.append(np.abs(r.states[:n] - out["states"][:n]).max(axis=0))
+    # the figure is being flown: x sweeps more than a metre, roll and pitch are both used
+    assert np.ptp(out["states"][:, 0]) > 1.0
+    assert np.abs(out["states"][:, 3]).max() > 0.1 and np.abs(out["states"][:, 4]).max() > 0.1
+    d = diffs[0]
+    assert np.all(d[0:3] < 5e-8), d  # position
+    assert np.all(d[3:6] < 6e-8), d  # angles
+    assert np.all(d[6:9] < 1.2e-7), d  # velocity
+    assert np.all(d[9:12] < 1.5e-6), d  # angle rates
+    assert np.all(diffs[1] < d / 8.0), (d, diffs[1])  # the kernel's RK4 error, fourth order

@@ -362,7 +362,9 @@ def fly_rotorpy_closed_loop(sc, t_final: float | None = None, rtol: float = 1e-1
     adaptive estimates, integrated on the vehicle's state at every stage, as the kernel does).
     RotorPy has no disturbance input, no observer and no rotor inertia here: ``sc`` must have the
     disturbance and the observer off and ``vehicle.Jr = 0``. Rotors start at the hover speed,
-    as adaptquad's rigid body does.
+    as adaptquad's rigid body does. With a ``[trajectory]`` (3-D tracking) the outer loop and
+    its command filter are :class:`adaptquad.reference_model.OuterLoop`, sampled and held like
+    the controller, its states integrated with the vehicle's.
 
     Returns
     -------
@@ -371,7 +373,7 @@ def fly_rotorpy_closed_loop(sc, t_final: float | None = None, rtol: float = 1e-1
     """
     from scipy.integrate import solve_ivp
 
-    from .reference_model import ReferenceModel, signed_rotor_sum
+    from .reference_model import OuterLoop, ReferenceModel, signed_rotor_sum
 
     if sc.disturbance.enabled or sc.observer.enabled:
         raise ValueError("RotorPy closed loop: set disturbance.enabled and observer.enabled "
@@ -388,8 +390,15 @@ def fly_rotorpy_closed_loop(sc, t_final: float | None = None, rtol: float = 1e-1
     w_hover = math.sqrt(veh["m"] * veh["g"] / (4.0 * veh["b"]))
     x0 = rm.x0.copy()
     s = _pack(rotorpy_state(x0, np.full(4, w_hover)))
-    xc = ctrl.states0(x0.copy(), rm.reference(0.0))
-    nc = len(xc)
+    outer = OuterLoop(sc) if sc.trajectory.kind != "none" else None
+    xo = outer.states0(x0) if outer else np.zeros(0)
+    cmd = xo[[0, 2]] if outer else None  # (the filter starts at rest at the initial attitude)
+
+    def reference(tt, so, c):
+        return outer.reference(tt, so, c) if outer else rm.reference(tt)
+
+    xc = ctrl.states0(x0.copy(), reference(0.0, xo, cmd))
+    nc, no = len(xc), len(xo)
     psi_prev = x0[5]
 
     def twelve(sv, psi_ref):
@@ -404,7 +413,9 @@ def fly_rotorpy_closed_loop(sc, t_final: float | None = None, rtol: float = 1e-1
         t = k * tc
         x = twelve(s, psi_prev)
         psi_prev = x[5]
-        ref = rm.reference(t)
+        if outer:
+            cmd = outer.command(t, x, xo)
+        ref = reference(t, xo, cmd)
         v = np.asarray(ctrl.command(t, x, xc, ref, omega_r), dtype=float)
         _, _, _, w, sat = rm.allocate(v, x)  # the reference model's u1, eq. 5 and limits
         sat = sat and rm.limits
@@ -417,16 +428,19 @@ def fly_rotorpy_closed_loop(sc, t_final: float | None = None, rtol: float = 1e-1
         if not math.isfinite(tau_m) or tau_m == 0.0:
             s[16:20] = w
 
-        def rhs(tt, y, w=w, sat=sat, psi_ref=psi_prev):
+        def rhs(tt, y, w=w, sat=sat, psi_ref=psi_prev, c=cmd):
             dy = np.empty_like(y)
             dy[:20] = model._s_dot_fn(tt, y[:20], w)
+            xs, so = twelve(y[:20], psi_ref), y[20 + nc:]
             if nc:
-                dy[20:] = ctrl.rhs(tt, twelve(y[:20], psi_ref), y[20:], rm.reference(tt), sat)
+                dy[20:20 + nc] = ctrl.rhs(tt, xs, y[20:20 + nc], reference(tt, so, c), sat)
+            if no:
+                dy[20 + nc:] = outer.rhs(tt, xs, so, c)
             return dy
 
-        y = solve_ivp(rhs, (t, t + tc), np.concatenate([s, xc]), method="DOP853", rtol=rtol,
+        y = solve_ivp(rhs, (t, t + tc), np.concatenate([s, xc, xo]), method="DOP853", rtol=rtol,
                       atol=atol).y[:, -1]
-        s, xc = y[:20].copy(), y[20:].copy()
+        s, xc, xo = y[:20].copy(), y[20:20 + nc].copy(), y[20 + nc:].copy()
         s[6:10] /= np.linalg.norm(s[6:10])
     return {"t": np.array(out_t), "states": np.array(out_x), "w_cmd": np.array(out_w)}
 

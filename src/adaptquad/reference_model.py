@@ -365,6 +365,75 @@ class OpenLoop(Controller):
 CONTROLLERS = {"adaptive": Adaptive, "pid": PID, "lqr": LQR, "smc": SMC, "openloop": OpenLoop}
 
 
+class OuterLoop:
+    """3-D position tracking (``[trajectory]`` with ``[outer]``), independent of the kernel's
+    ``tracking`` part: the numpy twin the RotorPy cross-check flies (docs/plant.md, "3-D
+    tracking").
+
+    At a control sample, from the plant state x (12) and the integral states xi = int (p_d - p)
+    dt (x, y), the wanted horizontal acceleration
+        a = p_d_ddot + K_v (p_d_dot - p_dot) + K_p (p_d - p) + K_i xi
+    becomes the roll and pitch that tilt eq. 6's thrust that way (held to the next sample):
+        theta_c = atan((a_x cos psi + a_y sin psi) / g_z),
+        phi_c = atan(cos theta_c (a_x sin psi - a_y cos psi) / g_z),  g_z = max(g + z_d_ddot, g/10),
+    each clipped to +-max_tilt. The command filter, critically damped of bandwidth w_f,
+        phi_f_ddot = w_f^2 (phi_c - phi_f) - 2 w_f phi_f_dot   (and theta),
+    gives the inner loop q_d = [z_d, phi_f, theta_f, psi_d] and its two derivatives.
+    States s = [phi_f, phi_f_dot, theta_f, theta_f_dot, xi_x, xi_y], integrated with the plant;
+    the filter starts at rest at the initial roll and pitch.
+    """
+
+    n_states = 6
+
+    def __init__(self, sc):
+        tr, ou = sc.trajectory, sc.outer
+        if tr.kind == "none":
+            raise ValueError("OuterLoop: the scenario has no [trajectory]")
+        self.traj = tr
+        self.kp = np.asarray(ou.kp, dtype=float)
+        self.kv = np.asarray(ou.kv, dtype=float)
+        self.ki = np.asarray(ou.ki, dtype=float)
+        self.wf = float(ou.filter_rad_s)
+        self.tilt = math.radians(ou.max_tilt_deg)
+        self.yaw = math.radians(tr.yaw_deg)
+        self.g = sc.vehicle.g
+
+    def states0(self, x) -> np.ndarray:
+        return np.array([x[3], 0.0, x[4], 0.0, 0.0, 0.0])
+
+    def trajectory(self, t: float):
+        """(p_d, p_d_dot, p_d_ddot) at t, each (3,)."""
+        p, v, a = self.traj.evaluate(t)
+        return p[0], v[0], a[0]
+
+    def command(self, t, x, s) -> np.ndarray:
+        """[phi_c, theta_c] at a control sample."""
+        p, v, acc = self.trajectory(t)
+        ax, ay = (acc[:2] + self.kv * (v[:2] - x[6:8]) + self.kp * (p[:2] - x[0:2])
+                  + self.ki * s[4:6])
+        gz = max(self.g + acc[2], 0.1 * self.g)
+        c, sn = math.cos(x[5]), math.sin(x[5])
+        theta_c = min(max(math.atan((ax * c + ay * sn) / gz), -self.tilt), self.tilt)
+        phi_c = min(max(math.atan(math.cos(theta_c) * (ax * sn - ay * c) / gz), -self.tilt),
+                    self.tilt)
+        return np.array([phi_c, theta_c])
+
+    def _filter_acc(self, s, cmd):
+        return self.wf ** 2 * (cmd - s[[0, 2]]) - 2.0 * self.wf * s[[1, 3]]
+
+    def reference(self, t, s, cmd):
+        """The inner loop's (q_d, q_d_dot, q_d_ddot) from the filter's states s and command."""
+        p, v, acc = self.trajectory(t)
+        fa = self._filter_acc(s, cmd)
+        return (np.array([p[2], s[0], s[2], self.yaw]), np.array([v[2], s[1], s[3], 0.0]),
+                np.array([acc[2], fa[0], fa[1], 0.0]))
+
+    def rhs(self, t, x, s, cmd) -> np.ndarray:
+        p = self.trajectory(t)[0]
+        fa = self._filter_acc(s, cmd)
+        return np.array([s[1], fa[0], s[3], fa[1], p[0] - x[0], p[1] - x[1]])
+
+
 class ReferenceModel:
     """The closed loop of a Scenario, integrated piecewise with DOP853.
 
