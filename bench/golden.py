@@ -8,7 +8,10 @@ The configurations (21): sims 1-3, hover and sim3-uncertain; sim3 with every obs
 structure and every anti-windup mode; pid, lqr and smc on sim1 and sim3. For each, one
 ``simulate`` (time, states, estimates, kappa, rotor speeds, commands, disturbance estimate,
 Lyapunov function) and a batch of 37 copies of it (every summary array), then 300 sim3 flights
-with gains uniform in [0.1, 5]^3 (seed 0): 278 arrays. Compile the drivers first
+with gains uniform in [0.1, 5]^3 (seed 0): 278 arrays. ``--variants`` instead captures the plant
+and reference variants (:func:`variant_configurations`: the rigid body on sim3 with no effect,
+with each group of effects and with all of them, sensors included; waypoints; figure8 with and
+without its sensors), the same arrays plus ``measured``. Compile the drivers first
 (``adaptquad.kernels.compile_drivers``) to take the compilation out of the capture's time. A kernel
 change that claims "the same results" is checked with this before it is committed.
 """
@@ -37,6 +40,24 @@ def configurations() -> list[tuple[str, dict]]:
     return cfgs
 
 
+def variant_configurations() -> list[tuple[str, dict]]:
+    rigid = {"plant.dynamics": "rigid-body", "initial.attitude_deg": [15.0, -10.0, 5.0]}
+    lag_drag_wind = {"plant.tau_m_s": 0.03, "plant.drag_linear_N_s_m": [0.1, 0.1, 0.2],
+                     "plant.drag_rotor_N_s2_m": 1e-4, "plant.wind_m_s": [2.0, 0.0, 0.0]}
+    gusts = {"plant.turbulence_sigma_m_s": [0.4, 0.4, 0.2]}
+    sensors = {"plant.sensor_position_noise_m": 0.005, "plant.sensor_velocity_noise_m_s": 0.02,
+               "plant.sensor_angle_noise_rad": 0.005, "plant.sensor_rate_noise_rad_s": 0.01,
+               "plant.sensor_angle_bias_rad": [0.01, -0.005, 0.0],
+               "plant.sensor_delay_samples": 2, "plant.sensor_seed": 7}
+    no_sensors = {f"plant.sensor_{f}": 0.0 for f in (
+        "position_noise_m", "velocity_noise_m_s", "angle_noise_rad", "rate_noise_rad_s")}
+    return [("sim3", rigid), ("sim3", {**rigid, **lag_drag_wind}),
+            ("sim3", {**rigid, **lag_drag_wind, **gusts}), ("sim3", {**rigid, **sensors}),
+            ("sim3", {**rigid, **lag_drag_wind, **gusts, **sensors}),
+            ("waypoints", {}), ("figure8", {}),
+            ("figure8", {**no_sensors, "plant.sensor_delay_samples": 0})]
+
+
 def _summaries(S, prefix: str, out: dict) -> None:
     for f in dir(S):
         v = getattr(S, f)
@@ -44,18 +65,25 @@ def _summaries(S, prefix: str, out: dict) -> None:
             out[f"{prefix}S.{f}"] = v
 
 
-def capture(path: str) -> int:
+def capture(path: str, variants: bool = False) -> int:
     from adaptquad.scenario import load_scenario
     from adaptquad.simulate import build_params, set_gains, simulate, simulate_batch
 
     out: dict[str, np.ndarray] = {}
-    for i, (name, overrides) in enumerate(configurations()):
+    cfgs = variant_configurations() if variants else configurations()
+    records = (*RECORDS, "measured") if variants else RECORDS
+    for i, (name, overrides) in enumerate(cfgs):
         sc = load_scenario(name).replace(**overrides) if overrides else load_scenario(name)
         r = simulate(sc)
         key = f"{i}:{name}:{overrides}:"
-        for f in RECORDS:
-            out[key + f] = np.asarray(getattr(r, f))
+        for f in records:
+            if getattr(r, f) is not None:  # (measured: None without sensors)
+                out[key + f] = np.asarray(getattr(r, f))
         _summaries(simulate_batch(np.tile(build_params(sc), (37, 1)), sc), key, out)
+    if variants:
+        np.savez(path, **out)
+        print(f"{len(out)} arrays -> {path}")
+        return 0
     sc = load_scenario("sim3")
     P = np.tile(build_params(sc), (300, 1))
     set_gains(P, ["lambda", "gamma1", "k_d"], np.random.default_rng(0).uniform(0.1, 5, (300, 3)))
@@ -88,11 +116,15 @@ def main(argv=None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("capture")
     c.add_argument("out")
+    c.add_argument("--variants", action="store_true",
+                   help="the plant and reference variants instead (variant_configurations)")
     m = sub.add_parser("compare")
     m.add_argument("a")
     m.add_argument("b")
     args = ap.parse_args(argv)
-    return capture(args.out) if args.cmd == "capture" else compare(args.a, args.b)
+    if args.cmd == "capture":
+        return capture(args.out, args.variants)
+    return compare(args.a, args.b)
 
 
 if __name__ == "__main__":

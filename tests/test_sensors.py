@@ -111,6 +111,24 @@ def test_sensors_off_leave_the_flight_unchanged():
     assert np.array_equal(a.states, b.states)
 
 
+def test_a_block_mixing_lanes_with_and_without_sensors():
+    """The kernel splits its stage loop around the sensors only in a block with a lane that has
+    them (driver._deriv_lanes): in a batch alternating sensor and truth flights (so every block
+    of 8 lanes mixes them), each flight's summary equals that of a batch of its kind alone."""
+    from adaptquad.simulate import build_params, simulate_batch
+
+    clean = sim3_rigid(2.0)
+    noisy = sim3_rigid(2.0, **NOISE, **{"plant.sensor_delay_samples": 1})
+    pc, pn = build_params(clean), build_params(noisy)
+    mixed = np.array([pc if i % 2 else pn for i in range(16)])
+    got = simulate_batch(mixed, clean).raw
+    alone_c = simulate_batch(np.tile(pc, (8, 1)), clean).raw
+    alone_n = simulate_batch(np.tile(pn, (8, 1)), noisy).raw
+    assert np.array_equal(got[1::2], alone_c, equal_nan=True)
+    assert np.array_equal(got[0::2], alone_n, equal_nan=True)
+    assert not np.array_equal(alone_c[0], alone_n[0])  # (the sensors change the flight)
+
+
 @pytest.mark.parametrize("field, value", [("plant.sensor_angle_noise_rad", 0.01),
                                           ("plant.sensor_rate_bias_rad_s", [0.0, 0.01, 0.0]),
                                           ("plant.sensor_delay_samples", 1)])
