@@ -16,6 +16,11 @@
    the initial attitude uniform in +-5 deg: how many flights diverge, and the RMS position error
    of the completed ones after the first lap (recorded flights).
 
+Parts 1 and 3 also fly the **tuned gains**: the chosen point of the best validated run of the
+default method (``de``) in ``bench/tuning_study_results.json`` (tuned on ``sim3-uncertain``:
+Lambda, Gamma1, K_D, the observer's pole and model, the anti-windup mode, the rotor priority;
+docs/tuning.md), on the same plants.
+
 ``--only figure8`` runs part 4 alone.
 """
 
@@ -61,6 +66,25 @@ def _configs(sc):
     return out
 
 
+def tuned_gains() -> tuple[str, dict]:
+    """(label, scenario overrides) of the tuned gains (see the module's docstring)."""
+    from pathlib import Path
+
+    from adaptquad.simulate import design_choice
+
+    runs = json.loads((Path(__file__).with_name("tuning_study_results.json")).read_text())["runs"]
+    best = min((r for r in runs if r["method"] == "de"), key=lambda r: r["validated_mean"])
+    g = best["chosen_gains"]
+    over = {"gains.lambda": g["lambda"], "gains.gamma1": g["gamma1"], "gains.k_d": g["k_d"]}
+    if "observer.pole" in g:
+        over["observer.poles"] = [-g["observer.pole"]] * 2
+        over["observer.structure"] = "two-gain"
+    for name in ("observer.model", "adaptation.antiwindup", "rotors.priority"):
+        if name in g:
+            over[name] = design_choice(name, g[name])
+    return f"tuned (de, seed {best['seed']})", over
+
+
 def _flight(sc) -> dict:
     from adaptquad.performance import flight_metrics
     from adaptquad.simulate import simulate
@@ -99,10 +123,15 @@ def _parts_1_to_3(samples: int, res: dict) -> None:
     from adaptquad.scenario import load_scenario
     from adaptquad.simulate import build_params, set_gains, simulate, simulate_batch
 
-    for name in ("sim3", "figure8"):
-        for label, sc in _configs(load_scenario(name)).items():
-            res["flights"][f"{name}: {label}"] = row = _flight(sc)
-            print(f"{name:8s} {label:45s} {row}")
+    tlabel, tuned = tuned_gains()
+    res["tuned_gains"] = {"label": tlabel, "overrides": tuned}
+    print(f"tuned gains: {tlabel}: {tuned}")
+    for gl, over in (("", {}), (f" ({tlabel})", tuned)):
+        for name in ("sim3", "figure8"):
+            base = load_scenario(name).replace(**over) if over else load_scenario(name)
+            for label, sc in _configs(base).items():
+                res["flights"][f"{name}{gl}: {label}"] = row = _flight(sc)
+                print(f"{name + gl:28s} {label:45s} {row}")
     sim3 = load_scenario("sim3").replace(**{"plant.dynamics": "rigid-body"})
     rng = np.random.default_rng(0)
     gains = np.exp(rng.uniform(math.log(0.1), math.log(5.0), (512, 3)))
@@ -115,11 +144,13 @@ def _parts_1_to_3(samples: int, res: dict) -> None:
         res["lag_sweep"].append({"tau_m_s": tau, "row1": row1, "random_gains_completed": ok})
         print(f"tau_m {tau:5.3f} s: row-1 gains {row1}; random gains completed {ok:.1%}")
     unc = load_scenario("sim3-uncertain")
-    for label, sets in (("eq. 6", {}), ("rigid body, all effects", {
-            "plant.dynamics": "rigid-body", "plant.tau_m_s": 0.03,
-            "plant.drag_linear_N_s_m": [0.1, 0.1, 0.2], "plant.drag_rotor_N_s2_m": 1e-4,
-            "plant.wind_m_s": [2.0, 0.0, 0.0], "plant.turbulence_sigma_m_s": [0.4, 0.4, 0.2],
-            **SENSORS, "plant.sensor_delay_samples": 1})):
+    everything = {"plant.dynamics": "rigid-body", "plant.tau_m_s": 0.03,
+                  "plant.drag_linear_N_s_m": [0.1, 0.1, 0.2], "plant.drag_rotor_N_s2_m": 1e-4,
+                  "plant.wind_m_s": [2.0, 0.0, 0.0], "plant.turbulence_sigma_m_s": [0.4, 0.4, 0.2],
+                  **SENSORS, "plant.sensor_delay_samples": 1}
+    for label, sets in (("eq. 6", {}), ("rigid body, all effects", everything),
+                        (f"eq. 6, {tlabel}", tuned),
+                        (f"rigid body, all effects, {tlabel}", {**everything, **tuned})):
         g = mc.summarise(mc.run_study(unc.replace(**sets), samples))["gain_sets"]
         e = next(iter(g.values()))
         res["montecarlo"][label] = row = {
