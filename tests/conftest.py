@@ -9,7 +9,7 @@ import pytest
 from adaptquad.kernels import compile_drivers
 
 DRIVERS = ["adaptive", "pid", "lqr", "smc", "openloop+rigid-body", "adaptive+rigid-body",
-           "adaptive+rigid-body+position"]
+           "adaptive+rigid-body+position", "pid+rigid-body+position"]
 
 
 @pytest.hookimpl(tryfirst=True)

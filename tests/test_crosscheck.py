@@ -371,10 +371,16 @@ def test_paper_controller_flies_rotorpy_like_adaptquad():
     assert np.all(d[[0, 1, 6, 7]] < 3e-7), d  # x, y drift (not controlled)
 
 
+# max |kernel - RotorPy| bounds on figure8 per controller: position, angles, velocity, rates
+FIGURE8_BOUNDS = {"adaptive": (5e-8, 6e-8, 1.2e-7, 1.5e-6), "pid": (1e-9, 1.5e-9, 2.5e-9, 2.5e-8)}
+
+
 @needs_rotorpy
-def test_figure8_tracking_flies_rotorpy_like_adaptquad():
+@pytest.mark.parametrize("kind", sorted(FIGURE8_BOUNDS))
+def test_figure8_tracking_flies_rotorpy_like_adaptquad(kind):
     """Closed loop in 3-D: figure8's outer loop and command filter (the numpy twin,
-    adaptquad.reference_model.OuterLoop) and the paper's adaptive controller flying RotorPy's
+    adaptquad.reference_model.OuterLoop) and the paper's adaptive controller (or the PID
+    baseline) flying RotorPy's
     vehicle, against the compiled kernel (its ``tracking`` part) flying adaptquad's rigid body:
     figure8 with what RotorPy does not model switched off (drag, wind, turbulence, sensors, the
     disturbance, the observer, Jr), its 30 ms rotor lag kept, 3 s from the figure's centre
@@ -384,8 +390,9 @@ def test_figure8_tracking_flies_rotorpy_like_adaptquad():
     position 1.6e-8 m, angles 2.0e-8 rad, velocity 3.9e-8 m/s, angle rates 4.7e-7 rad/s; with
     the kernel's step halved to 0.5 ms (same 1 ms control) 1.0e-9, 1.2e-9, 2.4e-9 and 2.9e-8,
     and at 0.25 ms 1.8e-9 for the rates: 16x per halving, RK4's fourth order, so what is left
-    is the kernel's integration error. The bounds are ~3x the 1 ms figures, and the halving
-    must shrink every state's difference by more than 8x."""
+    is the kernel's integration error. PID (its default gains), 1 ms: 2.3e-10 m, 4.1e-10 rad,
+    7.3e-10 m/s, 7.0e-9 rad/s, 16x less per halving too. The bounds (FIGURE8_BOUNDS) are ~3x
+    the 1 ms figures, and the halving must shrink every state's difference by more than 8x."""
     from adaptquad.scenario import load_scenario
     from adaptquad.simulate import simulate
 
@@ -397,7 +404,7 @@ def test_figure8_tracking_flies_rotorpy_like_adaptquad():
         "plant.drag_linear_N_s_m": [0.0] * 3, "plant.wind_m_s": [0.0] * 3,
         "plant.turbulence_sigma_m_s": [0.0] * 3, "plant.sensor_delay_samples": 0,
         "observer.enabled": False, "disturbance.enabled": False, "vehicle.Jr": 0.0,
-        "simulation.duration_s": 3.0})
+        "simulation.duration_s": 3.0, "controller.kind": kind})
     assert not sc.plant.sensors_on and sc.plant.tau_m_s == TAU_M
     out = crosscheck.fly_rotorpy_closed_loop(sc)
     diffs = []
@@ -412,8 +419,9 @@ def test_figure8_tracking_flies_rotorpy_like_adaptquad():
     assert np.ptp(out["states"][:, 0]) > 1.0
     assert np.abs(out["states"][:, 3]).max() > 0.1 and np.abs(out["states"][:, 4]).max() > 0.1
     d = diffs[0]
-    assert np.all(d[0:3] < 5e-8), d  # position
-    assert np.all(d[3:6] < 6e-8), d  # angles
-    assert np.all(d[6:9] < 1.2e-7), d  # velocity
-    assert np.all(d[9:12] < 1.5e-6), d  # angle rates
+    b_pos, b_ang, b_vel, b_rate = FIGURE8_BOUNDS[kind]
+    assert np.all(d[0:3] < b_pos), d  # position
+    assert np.all(d[3:6] < b_ang), d  # angles
+    assert np.all(d[6:9] < b_vel), d  # velocity
+    assert np.all(d[9:12] < b_rate), d  # angle rates
     assert np.all(diffs[1] < d / 8.0), (d, diffs[1])  # the kernel's RK4 error, fourth order
