@@ -80,14 +80,12 @@ def capture(path: str, variants: bool = False) -> int:
             if getattr(r, f) is not None:  # (measured: None without sensors)
                 out[key + f] = np.asarray(getattr(r, f))
         _summaries(simulate_batch(np.tile(build_params(sc), (37, 1)), sc), key, out)
-    if variants:
-        np.savez(path, **out)
-        print(f"{len(out)} arrays -> {path}")
-        return 0
-    sc = load_scenario("sim3")
-    P = np.tile(build_params(sc), (300, 1))
-    set_gains(P, ["lambda", "gamma1", "k_d"], np.random.default_rng(0).uniform(0.1, 5, (300, 3)))
-    _summaries(simulate_batch(P, sc), "rand:", out)
+    if not variants:
+        sc = load_scenario("sim3")
+        P = np.tile(build_params(sc), (300, 1))
+        set_gains(P, ["lambda", "gamma1", "k_d"],
+                  np.random.default_rng(0).uniform(0.1, 5, (300, 3)))
+        _summaries(simulate_batch(P, sc), "rand:", out)
     np.savez(path, **out)
     print(f"{len(out)} arrays -> {path}")
     return 0

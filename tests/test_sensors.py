@@ -112,9 +112,10 @@ def test_sensors_off_leave_the_flight_unchanged():
 
 
 def test_a_block_mixing_lanes_with_and_without_sensors():
-    """The kernel splits its stage loop around the sensors only in a block with a lane that has
-    them (driver._deriv_lanes): in a batch alternating sensor and truth flights (so every block
-    of 8 lanes mixes them), each flight's summary equals that of a batch of its kind alone."""
+    """Whether a lane's controller sees the measurement is decided per lane (``rigid.measure``,
+    ``sense_in``, ``sense_out``), not per block of 8: in a batch alternating sensor and truth
+    flights (so every block mixes them), each flight's summary equals that of a batch of its
+    kind alone."""
     from adaptquad.simulate import build_params, simulate_batch
 
     clean = sim3_rigid(2.0)

@@ -397,14 +397,19 @@ class OuterLoop:
         self.tilt = math.radians(ou.max_tilt_deg)
         self.yaw = math.radians(tr.yaw_deg)
         self.g = sc.vehicle.g
+        self._last = (math.nan, None)
 
     def states0(self, x) -> np.ndarray:
         return np.array([x[3], 0.0, x[4], 0.0, 0.0, 0.0])
 
     def trajectory(self, t: float):
-        """(p_d, p_d_dot, p_d_ddot) at t, each (3,)."""
-        p, v, a = self.traj.evaluate(t)
-        return p[0], v[0], a[0]
+        """(p_d, p_d_dot, p_d_ddot) at t, each (3,). The last time's values are kept: the
+        command and the reference at a sample, and the reference and the states' derivative
+        in a right-hand side, ask for the same t."""
+        if self._last[0] != t:
+            p, v, a = self.traj.evaluate(t)
+            self._last = (t, (p[0], v[0], a[0]))
+        return self._last[1]
 
     def command(self, t, x, s) -> np.ndarray:
         """[phi_c, theta_c] at a control sample."""
