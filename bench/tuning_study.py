@@ -37,6 +37,9 @@ def main(argv=None) -> int:
                     help="seeds for the methods after the first (default: --seeds)")
     ap.add_argument("--ablation-seeds", type=int, default=None,
                     help="seeds for the ablations (default: --seeds)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario field for every run (repeatable), e.g. "
+                         "--set tuning.samples=64; VALUE is read as JSON, else as a string")
     ap.add_argument("--out", default="bench/tuning_study_results.json")
     ap.add_argument("--merge", nargs="+", metavar="FILE",
                     help="do not run: combine these result files into --out and print the table")
@@ -48,6 +51,17 @@ def main(argv=None) -> int:
     from adaptquad.scenario import load_scenario
 
     base = load_scenario(a.scenario)
+    overrides = {}
+    for kv in a.set:
+        key, sep, val = kv.partition("=")
+        if not sep:
+            raise SystemExit(f"--set {kv!r}: expected KEY=VALUE")
+        try:
+            overrides[key] = json.loads(val)
+        except ValueError:
+            overrides[key] = val
+    if overrides:
+        base = base.replace(**overrides)
     runs = []
     methods = a.methods.split(",")
     configs = [(m, "full") for m in methods]
@@ -74,16 +88,20 @@ def main(argv=None) -> int:
                          "best_training": r["best_cost"], "chosen_gains": ch["gains"],
                          "validated_mean": ch["mean"], "validated_cvar95": ch["cvar95"],
                          "validated_success": ch["success_rate"], "diverged": ch["diverged"],
-                         "paper_mean": paper["mean"], "paper_cvar95": paper["cvar95"]})
+                         "paper_mean": paper["mean"], "paper_cvar95": paper["cvar95"],
+                         "validated": [{"mean": c["mean"], "label": c["label"],
+                                        "rescore_cost": c.get("rescore_cost")}
+                                       for c in r["validation"]["candidates"]]})
             print(f"{runs[-1]['method']:>9} seed {seed}: {wall:6.1f} s, training "
                   f"{r['best_cost']:.4g}, validated mean {ch['mean']:.4g} CVaR95 "
                   f"{ch['cvar95']:.4g} success {100 * ch['success_rate']:.1f} % diverged "
                   f"{ch['diverged']} ({describe(ch['gains'])})", flush=True)
             with open(a.out, "w") as fh:  # partial results survive an interruption
-                json.dump({"scenario": a.scenario, "budget": a.budget, "runs": runs}, fh,
+                json.dump({"scenario": a.scenario, "budget": a.budget, "set": overrides,
+                           "runs": runs}, fh,
                           indent=1)
     table = summarise(runs, a.budget)
-    out = {"scenario": a.scenario, "budget": a.budget, "seeds": a.seeds,
+    out = {"scenario": a.scenario, "budget": a.budget, "seeds": a.seeds, "set": overrides,
            "validation_samples": a.validation, "table": table, "runs": runs}
     with open(a.out, "w") as fh:
         json.dump(out, fh, indent=1)

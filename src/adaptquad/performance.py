@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from . import libm
 from .kernels import names as K
 from .kernels.controllers import adaptive as KA
 from .scenario import OUTPUTS, PARAMS, Scenario
@@ -320,7 +321,7 @@ def tracking_index(raw: np.ndarray, sc: Scenario, control_period: float | None =
     # always, so any divergence (>= penalty) ranks below every completed flight and a few
     # flights that fall out of the sky cannot swamp the mean of a robust score
     p = c.penalty
-    sat = p * np.tanh(raw_j / p) if p > 0 else np.minimum(raw_j, 1e6)
+    sat = p * libm.tanh(raw_j / p) if p > 0 else np.minimum(raw_j, 1e6)
     penalty = np.where(diverged, p * (2.0 - t_end / T), 0.0)
     return {"track": track, "settle": settle_t, "limits": limits, "energy": energy,
             "raw": raw_j, "penalty": penalty, "j": sat + penalty}

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from . import libm
 from .errors import ConfigError
 from .params import Vehicle, check_finite, check_positive, load_vehicle, vehicle_from_mapping
 from .uncertainty import Uncertainty, check_scenario
@@ -275,7 +276,7 @@ class Reference:
         """q_d at times t (shape (len(t), 4)), SI units."""
         off, amp = self.si()
         t = np.atleast_1d(np.asarray(t, dtype=float))[:, None]
-        return off + amp * np.sin(np.asarray(self.omega_rad_s) * t + np.asarray(self.phase_rad))
+        return off + amp * libm.sin(np.asarray(self.omega_rad_s) * t + np.asarray(self.phase_rad))
 
 
 TRAJECTORY_KINDS = ("none", "circle", "figure8", "waypoints")
@@ -380,9 +381,9 @@ class Trajectory:
         for i in range(6):
             ax = i // 2
             arg = om[i] * t + ph[i]
-            p[:, ax] += amp[i] * np.sin(arg)
-            v[:, ax] += amp[i] * om[i] * np.cos(arg)
-            a[:, ax] -= amp[i] * om[i] ** 2 * np.sin(arg)
+            p[:, ax] += amp[i] * libm.sin(arg)
+            v[:, ax] += amp[i] * om[i] * libm.cos(arg)
+            a[:, ax] -= amp[i] * om[i] ** 2 * libm.sin(arg)
         segs = self.segments()
         if segs:
             j = np.zeros(len(t), dtype=int)

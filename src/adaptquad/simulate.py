@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import expm
 
+from . import libm
 from .kernels import controllers, driver_key, kernel
 from .kernels import names as K
 from .kernels import rigid as KR
@@ -161,7 +162,7 @@ def dryden_sines(sigma, length, airspeed: float, seed: int, n: int = KR.N_GUST,
     amp, om = np.zeros((3, n)), np.zeros((3, n))
     for a, axis in enumerate("uvw"):
         wb = airspeed / length[a]
-        edges = wb * 10.0 ** np.linspace(decades[0], decades[1], n + 1)
+        edges = wb * libm.power(10.0, np.linspace(decades[0], decades[1], n + 1))
         om[a] = np.sqrt(edges[:-1] * edges[1:])
         amp[a] = np.sqrt(2 * dryden_psd(om[a], sigma[a], length[a], airspeed, axis)
                          * np.diff(edges))
@@ -177,8 +178,8 @@ def gust_phases(seed: int, n: int = KR.N_GUST) -> np.ndarray:
 def put_gust_phases(P: np.ndarray, ph: np.ndarray) -> None:
     """The rigid body's columns of the phases ``ph`` (3, N_GUST): their sines and cosines."""
     n = 3 * KR.N_GUST
-    P[..., KR.P_GUST_S0:KR.P_GUST_S0 + n] = np.sin(ph).ravel()
-    P[..., KR.P_GUST_C0:KR.P_GUST_C0 + n] = np.cos(ph).ravel()
+    P[..., KR.P_GUST_S0:KR.P_GUST_S0 + n] = libm.sin(ph).ravel()
+    P[..., KR.P_GUST_C0:KR.P_GUST_C0 + n] = libm.cos(ph).ravel()
 
 
 def _fill_turbulence(P: np.ndarray, sc: Scenario, dt: float) -> None:
@@ -192,8 +193,8 @@ def _fill_turbulence(P: np.ndarray, sc: Scenario, dt: float) -> None:
                                pl.turbulence_seed)
     n = 3 * KR.N_GUST
     P[KR.P_GUST_AMP:KR.P_GUST_AMP + n] = amp.ravel()
-    P[KR.P_GUST_CD:KR.P_GUST_CD + n] = np.cos(om * dt).ravel()
-    P[KR.P_GUST_SD:KR.P_GUST_SD + n] = np.sin(om * dt).ravel()
+    P[KR.P_GUST_CD:KR.P_GUST_CD + n] = libm.cos(om * dt).ravel()
+    P[KR.P_GUST_SD:KR.P_GUST_SD + n] = libm.sin(om * dt).ravel()
     put_gust_phases(P, ph)
 
 

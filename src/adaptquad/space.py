@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from . import libm
 from .errors import ConfigError
 
 __all__ = ["SCALES", "SearchSpace"]
@@ -120,8 +121,8 @@ class SearchSpace:
         self._lower.flags.writeable = False
         self._upper.flags.writeable = False
         with np.errstate(divide="ignore", invalid="ignore"):
-            self._log_lower = np.where(is_log, np.log(np.where(is_log, lo, 1.0)), 0.0)
-            self._log_ratio = np.where(is_log, np.log(np.where(is_log, hi / lo, 2.0)), 1.0)
+            self._log_lower = np.where(is_log, libm.log(np.where(is_log, lo, 1.0)), 0.0)
+            self._log_ratio = np.where(is_log, libm.log(np.where(is_log, hi / lo, 2.0)), 1.0)
 
     # ------------------------------------------------------------------ description
     @property
@@ -205,7 +206,7 @@ class SearchSpace:
         u = np.clip(self._check_shape(U, "unit point"), 0.0, 1.0)
         lo, hi = self._lower, self._upper
         lin = lo * (1.0 - u) + hi * u
-        logv = np.exp(self._log_lower + u * self._log_ratio)
+        logv = libm.exp(self._log_lower + u * self._log_ratio)
         x = np.where(self._is_log, logv, lin)
         x = np.where(u == 0.0, lo, np.where(u == 1.0, hi, x))  # exact corners
         return np.clip(x, lo, hi)
@@ -229,7 +230,7 @@ class SearchSpace:
         lin = (x - lo) / (hi - lo)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(self._is_log, x / np.where(self._is_log, lo, 1.0), 1.0)
-            logu = np.log(ratio) / self._log_ratio
+            logu = libm.log(ratio) / self._log_ratio
         u = np.where(self._is_log, logu, lin)
         return np.where(x == lo, 0.0, np.where(x == hi, 1.0, u))
 

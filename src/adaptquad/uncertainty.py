@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 from scipy.special import ndtr, ndtri
 
+from . import libm
 from .errors import ConfigError
 
 __all__ = ["Dist", "parse_dist", "Uncertainty", "QUANTITIES", "SAMPLE_BLOCK", "uniforms",
@@ -127,7 +128,7 @@ class Dist:
             return p[0] + (p[1] - p[0]) * u
         if k == "loguniform":
             a, b = math.log(p[0]), math.log(p[1])
-            return np.clip(np.exp(a + (b - a) * u), p[0], p[1])
+            return np.clip(libm.exp(a + (b - a) * u), p[0], p[1])
         mean, std, lo, hi = p
         if std == 0.0:
             return np.full(u.shape, mean)
@@ -379,7 +380,7 @@ def apply_draws(P: np.ndarray, sc, values: dict[str, np.ndarray]) -> None:
                 # (chi_1, chi_2 a / w); exact (no rounding) at delta = 0
                 a, bb = A[2 * i, 2 * i + 1], -A[2 * i + 1, 2 * i]
                 w = math.sqrt(a * bb)
-                cd, sd = np.cos(ph[:, i]), np.sin(ph[:, i])
+                cd, sd = libm.cos(ph[:, i]), libm.sin(ph[:, i])
                 r0 = c0 * cd + (c1 * (a / w)) * sd
                 r1 = c1 * cd - (c0 * (w / a)) * sd
             else:
