@@ -1,13 +1,15 @@
 """Tuning methods at equal flight budget on a scenario (issue 10, item 7).
 
-    python bench/tuning_study.py [--scenario sim3-uncertain] [--budget 30000] [--seeds 10]
+    python bench/tuning_study.py [--scenario sim3-uncertain] [--budget N] [--seeds 10]
                                  [--methods cmaes,de,spso,random,paper-pso]
-                                 [--ablations no-adaptation,no-observer] [--validation 300]
-                                 [--validate-top 3] [--out bench/tuning_study_results.json]
+                                 [--ablations no-adaptation,no-observer] [--validation M]
+                                 [--validate-top N] [--set KEY=VALUE ...]
+                                 [--out bench/tuning_study_results.json]
 
 Each (method, seed) is one ``tune_robust`` run with ``tuning.seed = seed`` (the training
 samples depend on the seed too), the best ``--validate-top`` candidates validated on
-``--validation`` held-out samples (the same held-out samples for every run). The ablations
+``--validation`` held-out samples (the same held-out samples for every run; both, and
+``--budget``, default to the scenario's ``[tuning]``). The ablations
 (adaptation off, observer off: ``adaptquad.robust.ablation``) are tuned with the first method
 and the same budget. Reports per method the median and IQR over seeds of the best
 training score at fractions of the budget and of the chosen gains' validated mean and CVaR95.
@@ -25,13 +27,15 @@ import numpy as np
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="sim3-uncertain")
-    ap.add_argument("--budget", type=int, default=30_000)
+    ap.add_argument("--budget", type=int, default=None, help="default: tuning.budget")
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--methods", default="cmaes,de,spso,random,paper-pso")
-    ap.add_argument("--validation", type=int, default=1000)
+    ap.add_argument("--validation", type=int, default=None,
+                    help="default: tuning.validation_samples")
     ap.add_argument("--ablations", default="no-adaptation,no-observer",
                     help="also tune these (adaptquad.robust.ablation) with the first method")
-    ap.add_argument("--validate-top", type=int, default=5)
+    ap.add_argument("--validate-top", type=int, default=None,
+                    help="default: tuning.validate_top")
     ap.add_argument("--seed-start", type=int, default=0, help="first seed (to extend a study)")
     ap.add_argument("--other-seeds", type=int, default=None,
                     help="seeds for the methods after the first (default: --seeds)")
@@ -62,6 +66,10 @@ def main(argv=None) -> int:
             overrides[key] = val
     if overrides:
         base = base.replace(**overrides)
+    t0 = base.tuning
+    a.budget = t0.budget if a.budget is None else a.budget
+    a.validate_top = t0.validate_top if a.validate_top is None else a.validate_top
+    a.validation = t0.validation_samples if a.validation is None else a.validation
     runs = []
     methods = a.methods.split(",")
     configs = [(m, "full") for m in methods]

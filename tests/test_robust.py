@@ -79,10 +79,48 @@ def test_robust_score_is_the_mean_of_single_flights():
         assert got[c] == pytest.approx(np.mean(singles), rel=1e-14)
 
 
+def test_sobol_training_samples_stratified_nested_and_flown():
+    """tuning.sampling = "sobol": the first K points of the racing set are the search's K
+    samples, every drawn component has one point in each 1/K of its range, and the rows are
+    those the draws give (the same rows as random sampling would build from these values)."""
+    from adaptquad.uncertainty import draw, sample_rows, sobol_uniforms
+
+    sc = load_scenario("sim3-uncertain").replace(**{"tuning.sampling": "sobol"})
+    unc = sc.uncertainty
+    small, big = sobol_uniforms(unc, 3, 32), sobol_uniforms(unc, 3, 256)
+    assert np.array_equal(small, big[:32])
+    drawn = [j for j in range(small.shape[1]) if not np.all(small[:, j] == 0.5)]
+    assert len(drawn) == 16  # m, Ixx, Iyy, Izz, b, 3 angles, 4 amplitudes, 4 phases
+    for j in drawn:  # stratified: one point per 1/32 of every drawn component
+        assert np.array_equal(np.sort(np.floor(small[:, j] * 32)), np.arange(32))
+    assert not np.array_equal(sobol_uniforms(unc, 4, 32), small)  # the seed scrambles
+    obj = RobustObjective(sc.replace(**{"tuning.samples": 32, "tuning.seed": 3}),
+                          ["lambda", "gamma1", "k_d"])
+    _, vals = sample_rows(sc, np.arange(32), 3, STREAM_TRAIN, sampling="sobol")
+    assert np.array_equal(vals["m"], draw(unc, 3, np.arange(32), STREAM_TRAIN, "sobol")["m"])
+    assert np.allclose(np.sort(vals["m"]), 0.7 + 0.6 * (np.arange(32) + 0.5) / 32,
+                       atol=0.6 / 64)
+    from adaptquad.kernels import names as K
+    from adaptquad.simulate import build_params
+
+    base = build_params(sc, dt=sc.tuning.dt_s)
+    base[K.P_XY_ON] = 0.0
+    assert np.array_equal(obj.base, sample_rows(sc, np.arange(32), 3, STREAM_TRAIN, base=base,
+                                                sampling="sobol")[0])
+    assert not np.array_equal(obj.base, sample_rows(sc, np.arange(32), 3, STREAM_TRAIN,
+                                                    base=base)[0])
+    with pytest.raises(ConfigError, match="samples"):
+        draw(unc, 3, np.array([1, 2]), STREAM_TRAIN, "sobol")
+
+
 def test_validation_samples_disjoint_from_training():
-    a = uniforms(0, np.arange(256), STREAM_TRAIN)
+    from adaptquad.uncertainty import sobol_uniforms
+
     b = uniforms(0, np.arange(1000), STREAM_VALID)
+    a = uniforms(0, np.arange(256), STREAM_TRAIN)  # tuning.sampling = "random"
     assert not np.isin(a.ravel(), b.ravel()).any()
+    s = sobol_uniforms(load_scenario("sim3-uncertain").uncertainty, 0, 256)  # "sobol"
+    assert not np.isin(s[s != 0.5], b.ravel()).any()
 
 
 def test_tune_resume_and_workers_identical(tmp_path):
@@ -111,7 +149,8 @@ def test_tune_resume_and_workers_identical(tmp_path):
 
 @pytest.mark.parametrize("key, value", [("tuning.method", "sgd"), ("tuning.scale", "cubic"),
                                         ("tuning.budget", 0), ("tuning.aggregate", "max"),
-                                        ("tuning.samples", -1), ("tuning.scale",
+                                        ("tuning.samples", -1), ("tuning.sampling", "lhs"),
+                                        ("tuning.scale",
                                                                  ["log", "log"])])
 def test_bad_tuning_settings(key, value):
     with pytest.raises(ConfigError, match=key.split(".")[1]):
@@ -137,6 +176,41 @@ def test_design_parameters_equal_the_scenario_settings():
                                      "observer.model": "nominal",
                                      "adaptation.antiwindup": "projection"}))
     assert np.array_equal(P[0], ref)
+
+
+def test_observer_switched_off_by_the_search_flies_the_observerless_flight():
+    """observer.enabled in the search: below 0.5 the flight is bit for bit the flight of the
+    scenario with observer.enabled = false (the observer's columns are left unread)."""
+    from adaptquad.simulate import build_params, design_choice, set_design, simulate_batch
+
+    sc = load_scenario("sim3-uncertain").replace(**{"simulation.duration_s": 2.0})
+    P = np.tile(build_params(sc), (2, 1))
+    set_design(P, sc, ["lambda", "observer.pole", "observer.enabled"],
+               [[2.0, 4.5, 0.3], [2.0, 4.5, 0.7]])
+    assert design_choice("observer.enabled", 0.3) == "off"
+    off = build_params(sc.replace(**{"gains.lambda": 2.0, "observer.enabled": False}))
+    on = build_params(sc.replace(**{"gains.lambda": 2.0, "observer.poles": [-4.5, -4.5]}))
+    assert np.array_equal(P[1], on)
+    got = simulate_batch(P, sc).raw
+    assert np.array_equal(got[0], simulate_batch(off[None, :], sc).raw[0])
+    assert not np.array_equal(got[0], got[1])
+    with pytest.raises(ConfigError, match="observer.enabled"):
+        nobs = sc.replace(**{"observer.enabled": False})
+        set_design(build_params(nobs)[None, :], nobs, ["observer.enabled"], [[0.7]])
+
+
+def test_subregion_limit_only_for_the_papers_split():
+    """tuning.subregions^dim <= 1e5 binds the paper's subregion search (paper-pso, linear),
+    not the robust tuning, which never splits the box (8 parameters with the default 5)."""
+    eight = ("lambda", "gamma1", "k_d", "observer.pole", "observer.model",
+             "adaptation.antiwindup", "rotors.priority", "observer.enabled")
+    sc = load_scenario("sim3-uncertain").replace(**{
+        "tuning.parameters": list(eight), "tuning.scale": ["log"] * 4 + ["linear"] * 4,
+        "tuning.lower": [0.01, 0.01, 0.01, 1.0, 0, 0, 0, 0],
+        "tuning.upper": [500.0, 500.0, 500.0, 100.0, 1, 1, 1, 1], "tuning.subregions": 5})
+    assert sc.tuning.robust and len(sc.tuning.parameters) == 8
+    with pytest.raises(ConfigError, match="subregions"):
+        load_scenario("sim3").replace(**{"tuning.subregions": 100})
 
 
 def test_overlapping_parameters_refused():

@@ -104,7 +104,8 @@ class RobustObjective:
         base[K.P_XY_ON] = 0.0  # x, y feed back into nothing and enter no index term
         if sc.uncertainty.active:
             k = t.samples if samples is None else samples
-            self.base, _ = sample_rows(sc, np.arange(k), seed, STREAM_TRAIN, base=base)
+            self.base, _ = sample_rows(sc, np.arange(k), seed, STREAM_TRAIN, base=base,
+                                       sampling=t.sampling)
         else:
             self.base = base[None, :]
         self.k = self.base.shape[0]
@@ -161,6 +162,8 @@ def _spec(sc: Scenario) -> dict:
             "validation_samples": t.validation_samples, "validate_top": t.validate_top,
             "rescore_top": t.rescore_top, "rescore_samples": t.rescore_samples,
             "starts": t.starts}
+    if t.sampling != "random":  # older versions drew the training samples at random
+        spec["sampling"] = t.sampling
     tc, dt = sc.simulation.control_period_s, t.dt_s
     if abs(tc - dt) > 1e-12 * tc:  # older versions flew the training flights at ratio 1
         spec["control_period_s"] = tc
@@ -398,7 +401,7 @@ def ablation(sc: Scenario, name: str) -> Scenario:
         raise ConfigError("ablation", name, f"must be one of {', '.join(ABLATIONS)}")
     t = sc.tuning
     drop = {"no-adaptation": ("gamma1", "adaptation.antiwindup"),
-            "no-observer": ("observer.pole", "observer.model")}[name]
+            "no-observer": ("observer.pole", "observer.model", "observer.enabled")}[name]
     keep = [i for i, p in enumerate(t.parameters) if p.partition(".")[0] not in drop
             and p not in drop]
     scales = [t.scale] * len(t.parameters) if isinstance(t.scale, str) else list(t.scale)

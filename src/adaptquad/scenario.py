@@ -40,7 +40,8 @@ GAIN_NAMES = ("lambda", "gamma1", "k_d", "gamma2")
 CONTROLLER_GAINS = {"adaptive": GAIN_NAMES, "pid": ("ko", "kp", "ki", "kd"),
                     "lqr": ("q_pos", "q_vel", "r"), "smc": ("lambda", "k", "eta", "phi"),
                     "openloop": ()}
-DESIGN_NAMES = ("observer.pole", "observer.model", "adaptation.antiwindup", "rotors.priority")
+DESIGN_NAMES = ("observer.pole", "observer.model", "adaptation.antiwindup", "rotors.priority",
+                "observer.enabled")
 MAX_STEPS = 1e8  # integration steps per flight (28 h of flight at 1 ms)
 MAX_SUBREGIONS = 100_000
 # Bounds that keep J (eq. 31) and the swarm's arithmetic finite: with weights <= MAX_WEIGHT and
@@ -1014,6 +1015,7 @@ class Tuning:
     rescore_top: int = 16
     rescore_samples: int = 256
     starts: int = 1
+    sampling: str = "sobol"
 
     def __post_init__(self):
         params = self.parameters
@@ -1059,7 +1061,9 @@ class Tuning:
             low = 0 if n in ("iterations", "seed") else 1
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ConfigError(f"tuning.{n}", v, f"must be an integer >= {low}")
-        if self.subregions ** len(self.parameters) > MAX_SUBREGIONS:
+        # only the paper's subregion search (paper-pso on the linear scale) splits the box
+        split = self.method == "paper-pso" and self.scale == "linear"
+        if split and self.subregions ** len(self.parameters) > MAX_SUBREGIONS:
             raise ConfigError("tuning.subregions", self.subregions,
                               f"subregions^{len(self.parameters)} must be <= {MAX_SUBREGIONS}")
         # every subregion must have a width (edges as in tuning.split_box)
@@ -1067,7 +1071,7 @@ class Tuning:
         edges = lo[None, :] + (hi - lo)[None, :] * (np.arange(self.subregions + 1)
                                                     / self.subregions)[:, None]
         edges[0], edges[-1] = lo, hi
-        if not np.all(np.diff(edges, axis=0) > 0):
+        if split and not np.all(np.diff(edges, axis=0) > 0):
             raise ConfigError("tuning.upper", list(self.upper),
                               f"the search box is too narrow to split into tuning.subregions = "
                               f"{self.subregions} parts per axis")
@@ -1087,6 +1091,7 @@ class Tuning:
         _bool("tuning.early_stop", self.early_stop)
         _choice("tuning.method", self.method, TUNING_METHODS)
         _choice("tuning.aggregate", self.aggregate, ("mean", "cvar"))
+        _choice("tuning.sampling", self.sampling, ("random", "sobol"))
         sc_ = self.scale
         scales = [sc_] * len(params) if isinstance(sc_, str) else sc_
         if not isinstance(scales, list | tuple) or len(scales) != len(params) \

@@ -237,7 +237,8 @@ def _is_block(A: np.ndarray, C: np.ndarray, Lv: np.ndarray) -> bool:
 # observer pole and two categorical choices, a value v in [0, 1] picking choices[floor(n v)]
 DESIGN_CHOICES = {"adaptation.antiwindup": tuple(ANTIWINDUP),
                   "observer.model": ("nominal", "estimate"),
-                  "rotors.priority": ("none", "attitude")}
+                  "rotors.priority": ("none", "attitude"),
+                  "observer.enabled": ("off", "on")}
 DESIGN_PARAMETERS = ("observer.pole", *DESIGN_CHOICES)
 
 
@@ -268,6 +269,14 @@ def set_design(P: np.ndarray, sc: Scenario, names, values) -> None:
             P[:, KA.P_AW_MODE] = [KA.ANTIWINDUP[design_choice(name, v)] for v in values[:, j]]
         elif name == "observer.model":
             P[:, K.P_OBS_MODEL] = [MODELS[design_choice(name, v)] for v in values[:, j]]
+        elif name == "observer.enabled":
+            if not sc.observer.enabled:
+                from .errors import ConfigError
+
+                raise ConfigError("tuning.parameters", name, "observer.enabled in the search "
+                                  "needs the scenario's observer on (it switches it off)")
+            # off: the flight of observer.enabled = false (the observer's columns unread)
+            P[:, K.P_OBS_ON] = [float(design_choice(name, v) == "on") for v in values[:, j]]
         elif name == "rotors.priority":
             P[:, K.P_PRIORITY] = [float(design_choice(name, v) == "attitude")
                                   for v in values[:, j]]

@@ -49,7 +49,8 @@ from . import libm
 from .errors import ConfigError
 
 __all__ = ["Dist", "parse_dist", "Uncertainty", "QUANTITIES", "SAMPLE_BLOCK", "uniforms",
-           "draw", "apply_draws", "sample_rows", "STREAM_STUDY", "STREAM_TRAIN"]
+           "draw", "apply_draws", "sample_rows", "STREAM_STUDY", "STREAM_TRAIN",
+           "SAMPLINGS", "sobol_uniforms"]
 
 SAMPLE_BLOCK = 64
 STREAM_STUDY = 0
@@ -327,9 +328,55 @@ def uniforms(seed: int, ids, stream: int = STREAM_STUDY) -> np.ndarray:
     return out
 
 
-def draw(unc: Uncertainty, seed: int, ids, stream: int = STREAM_STUDY) -> dict[str, np.ndarray]:
-    """Drawn values of the uncertain quantities of samples ``ids``: name -> (n,) or (n, 4)."""
-    U = uniforms(seed, ids, stream)
+SAMPLINGS = ("random", "sobol")
+QMC_BLOCK = 2**32 - 1  # the spawn key of the Sobol points (no block of random ones has it)
+
+
+def sobol_uniforms(unc: Uncertainty, seed: int, n: int, stream: int = STREAM_TRAIN
+                   ) -> np.ndarray:
+    """The uniforms of the first ``n`` points of a scrambled Sobol sequence over the
+    components of the quantities that are drawn (not fixed), in the order of
+    :data:`QUANTITIES`: shape (n, N_UNIFORMS); the other rows hold 0.5 (unused).
+
+    Point i depends on (seed, stream, i) and on which quantities are drawn, not on n, so the
+    first K points of a longer set are the K points of a shorter one. A prefix of 2^m points
+    is stratified in every drawn component (one point per 1/2^m of each range) and in the
+    leading pairs: the training set of a tuner has its share of hard samples (e.g. heavy
+    vehicles with a strong disturbance) instead of a binomial one.
+    """
+    from scipy.stats import qmc
+
+    from .optimizers import _seed_keyword
+
+    rows = [(_ROW[name] + c) for name, d in unc.dists().items() if not d.is_fixed
+            for c in range(QUANTITIES[name][0])]
+    out = np.full((n, N_UNIFORMS), 0.5)
+    if not rows or n == 0:
+        return out
+    ss = np.random.SeedSequence(int(seed), spawn_key=(int(stream), QMC_BLOCK))
+    m = max(1, (n - 1).bit_length())
+    sob = qmc.Sobol(len(rows), scramble=True, **_seed_keyword(qmc.Sobol,
+                                                             np.random.default_rng(ss)))
+    out[:, rows] = sob.random_base2(m)[:n]
+    return out
+
+
+def draw(unc: Uncertainty, seed: int, ids, stream: int = STREAM_STUDY,
+         sampling: str = "random") -> dict[str, np.ndarray]:
+    """Drawn values of the uncertain quantities of samples ``ids``: name -> (n,) or (n, 4).
+
+    ``sampling = "sobol"``: the samples are the points ``ids`` of :func:`sobol_uniforms`
+    (ids must then be 0 .. n-1), not independent draws."""
+    if sampling == "sobol":
+        ids = _check_ids(ids)
+        if not np.array_equal(ids, np.arange(ids.size)):
+            raise ConfigError("samples", ids.tolist()[:5],
+                              "Sobol samples are the first n points: ids must be 0 .. n-1")
+        U = sobol_uniforms(unc, seed, ids.size, stream)
+    elif sampling == "random":
+        U = uniforms(seed, ids, stream)
+    else:
+        raise ConfigError("sampling", sampling, f"must be one of {', '.join(SAMPLINGS)}")
     out = {}
     for name, dist in unc.dists().items():
         w = QUANTITIES[name][0]
@@ -393,12 +440,13 @@ def apply_draws(P: np.ndarray, sc, values: dict[str, np.ndarray]) -> None:
 
 
 def sample_rows(sc, ids, seed: int | None = None, stream: int = STREAM_STUDY,
-                base: np.ndarray | None = None, dt: float | None = None
-                ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+                base: np.ndarray | None = None, dt: float | None = None,
+                sampling: str = "random") -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Kernel rows for samples ``ids`` of ``sc``'s uncertainty (seed default: the section's).
 
-    Returns ``(P, values)``: rows (n, N_P) and the drawn values (see :func:`draw`). ``base``:
-    a row from :func:`~adaptquad.simulate.build_params` to start from (built if None).
+    Returns ``(P, values)``: rows (n, N_P) and the drawn values (see :func:`draw`, also for
+    ``sampling``). ``base``: a row from :func:`~adaptquad.simulate.build_params` to start from
+    (built if None).
     """
     from .simulate import build_params
 
@@ -407,7 +455,7 @@ def sample_rows(sc, ids, seed: int | None = None, stream: int = STREAM_STUDY,
         base = build_params(sc, dt=dt)
     ids = _check_ids(ids)
     P = np.tile(base, (ids.size, 1))
-    values = draw(sc.uncertainty, seed, ids, stream)
+    values = draw(sc.uncertainty, seed, ids, stream, sampling)
     apply_draws(P, sc, values)
     _own_realisations(P, sc, seed, stream, ids)
     return P, values
