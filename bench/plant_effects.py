@@ -17,7 +17,8 @@
    of the completed ones after the first lap (recorded flights).
 
 Parts 1 and 3 also fly the **tuned gains**: the chosen point of the best validated run of the
-default method (``de``) in ``bench/tuning_study_results.json`` (tuned on ``sim3-uncertain``:
+default method (``de``) in ``bench/tuning_study_2026-12-15.json`` (the tuning study of
+2026-12-15, before the observer was in the search; tuned on ``sim3-uncertain``:
 Lambda, Gamma1, K_D, the observer's pole and model, the anti-windup mode, the rotor priority;
 docs/tuning.md), on the same plants.
 
@@ -72,7 +73,8 @@ def tuned_gains() -> tuple[str, dict]:
 
     from adaptquad.simulate import design_choice
 
-    runs = json.loads((Path(__file__).with_name("tuning_study_results.json")).read_text())["runs"]
+    study = Path(__file__).with_name("tuning_study_2026-12-15.json")
+    runs = json.loads(study.read_text())["runs"]
     best = min((r for r in runs if r["method"] == "de"), key=lambda r: r["validated_mean"])
     g = best["chosen_gains"]
     over = {"gains.lambda": g["lambda"], "gains.gamma1": g["gamma1"], "gains.k_d": g["k_d"]}

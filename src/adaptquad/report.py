@@ -41,14 +41,18 @@ SIM1_WINDOWS = {"5-20 s": (5.0, 20.0)}
 
 # The reproduction's budget is a [tuning] section (scenario.Tuning, the one budget type): its
 # subregion-PSO fields are set on the Table 2 runs, its robust-tuning fields on the "Tuning beyond
-# the paper" runs. PAPER_BUDGET is the paper's (and the built-in scenarios'); QUICK_BUDGET a
-# first look.
+# the paper" runs. PAPER_BUDGET is the paper's (the Table 2 runs) and, for the robust runs, a
+# budget below `adaptquad tune sim3-uncertain`'s default (40,000 flights, 32 raced, 10 validated)
+# so that the reproduction's ten robust runs stay within minutes; QUICK_BUDGET a first look.
 PSO_FIELDS = ("subregions", "particles", "iterations")
-ROBUST_FIELDS = ("budget", "validation_samples", "rescore_top", "rescore_samples")
+ROBUST_FIELDS = ("budget", "validation_samples", "rescore_top", "rescore_samples",
+                 "validate_top")
 PAPER_BUDGET = Tuning(subregions=5, particles=8, iterations=100, budget=30_000,
-                      validation_samples=1000, rescore_top=16, rescore_samples=256)
+                      validation_samples=1000, rescore_top=16, rescore_samples=256,
+                      validate_top=5)
 QUICK_BUDGET = Tuning(subregions=2, particles=8, iterations=15, budget=6000,
-                      validation_samples=300, rescore_top=8, rescore_samples=128)
+                      validation_samples=300, rescore_top=8, rescore_samples=128,
+                      validate_top=3)
 ROBUST_SAMPLES = 1000  # Monte-Carlo samples of the robustness section
 
 
@@ -61,8 +65,9 @@ def budget_text(b: Tuning, robust_samples: int = ROBUST_SAMPLES) -> str:
     """The reproduction's budget in words (REPORT.md)."""
     return (f"{b.subregions}^3 subregions x {b.particles} particles x {b.iterations + 1} swarm "
             f"evaluations per Table 2 tuning run; {b.budget} flights per robust tuning run (the "
-            f"best {b.rescore_top} candidates re-scored on {b.rescore_samples} samples, "
-            f"validated on {b.validation_samples} held-out samples); {robust_samples} "
+            f"best {b.rescore_top} candidates re-scored on {b.rescore_samples} samples, the "
+            f"best {b.validate_top} of them validated on {b.validation_samples} held-out "
+            f"samples); {robust_samples} "
             "Monte-Carlo samples per robustness configuration")
 
 
