@@ -43,7 +43,7 @@ def main(argv=None) -> int:
                     help="seeds for the ablations (default: --seeds)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scenario field for every run (repeatable), e.g. "
-                         "--set tuning.samples=64; VALUE is read as JSON, else as a string")
+                         "--set tuning.samples=64; VALUE as in adaptquad's --set (TOML)")
     ap.add_argument("--out", default="bench/tuning_study_results.json")
     ap.add_argument("--merge", nargs="+", metavar="FILE",
                     help="do not run: combine these result files into --out and print the table")
@@ -51,19 +51,12 @@ def main(argv=None) -> int:
     if a.merge:
         return merge(a.merge, a.out)
 
+    from adaptquad.cli import parse_sets
     from adaptquad.robust import ablation, describe, tune_robust
     from adaptquad.scenario import load_scenario
 
     base = load_scenario(a.scenario)
-    overrides = {}
-    for kv in a.set:
-        key, sep, val = kv.partition("=")
-        if not sep:
-            raise SystemExit(f"--set {kv!r}: expected KEY=VALUE")
-        try:
-            overrides[key] = json.loads(val)
-        except ValueError:
-            overrides[key] = val
+    overrides = parse_sets(a.set)
     if overrides:
         base = base.replace(**overrides)
     t0 = base.tuning

@@ -23,23 +23,23 @@ import numpy as np
 __all__ = ["exp", "log", "sin", "cos", "tanh", "power"]
 
 
-def _elementwise(f):
-    uf = np.frompyfunc(f, 1, 1)
+def _elementwise(f, name: str, nin: int = 1):
+    uf = np.frompyfunc(f, nin, 1)
 
-    def apply(x):
-        a = np.asarray(x, dtype=float)
+    def apply(*xs):
         with np.errstate(all="ignore"):  # the C library's flags, as NumPy's own ufuncs allow
-            out = uf(a)
-        return np.asarray(out, dtype=float) if a.ndim else float(out)
+            out = uf(*(np.asarray(x, dtype=float) for x in xs))
+        return np.asarray(out, dtype=float) if np.ndim(out) else float(out)
 
-    apply.__name__ = f.__name__
-    apply.__doc__ = (f"``math.{f.__name__}`` of every element of ``x`` (array-like of float); "
-                     "an array of the same shape, or a float for a scalar.")
+    apply.__name__ = name
+    args = "x, y" if nin == 2 else "x"
+    apply.__doc__ = (f"``math.{name}({args})`` element-wise (array-likes of float, broadcast): "
+                     "an array, or a float for scalars.")
     return apply
 
 
 # NumPy's conventions where ``math`` raises: overflow to inf, log(0) = -inf, log(x < 0) = nan,
-# sin and cos of inf = nan
+# sin and cos of inf = nan, pow of a negative base to a non-integer = nan
 def _exp(x):
     try:
         return math.exp(x)
@@ -59,30 +59,18 @@ def _cos(x):
     return math.cos(x) if math.isfinite(x) else math.nan
 
 
-_exp.__name__, _log.__name__, _sin.__name__, _cos.__name__ = "exp", "log", "sin", "cos"
-exp = _elementwise(_exp)
-log = _elementwise(_log)
-sin = _elementwise(_sin)
-cos = _elementwise(_cos)
-tanh = _elementwise(math.tanh)
-
-
-def _pw(x, y):
+def _pow(x, y):
     try:
         return math.pow(x, y)
     except OverflowError:
         return math.inf
-    except ValueError:  # a negative base with a non-integer exponent
+    except ValueError:
         return math.nan
 
 
-_pow = np.frompyfunc(_pw, 2, 1)
-
-
-def power(x, y):
-    """``math.pow(x, y)`` element-wise over the broadcast of ``x`` and ``y``: an array, or a
-    float for scalars."""
-    a, b = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    with np.errstate(all="ignore"):
-        out = _pow(a, b)
-    return np.asarray(out, dtype=float) if np.ndim(out) else float(out)
+exp = _elementwise(_exp, "exp")
+log = _elementwise(_log, "log")
+sin = _elementwise(_sin, "sin")
+cos = _elementwise(_cos, "cos")
+tanh = _elementwise(math.tanh, "tanh")
+power = _elementwise(_pow, "pow", nin=2)

@@ -25,7 +25,7 @@ import numpy as np
 from . import libm
 from .errors import ConfigError
 from .params import Vehicle, check_finite, check_positive, load_vehicle, vehicle_from_mapping
-from .uncertainty import Uncertainty, check_scenario
+from .uncertainty import SAMPLINGS, Uncertainty, check_scenario
 
 OUTPUTS = ("z", "phi", "theta", "psi")
 PARAMS = ("m", "Ixx", "Iyy", "Izz")
@@ -1062,7 +1062,7 @@ class Tuning:
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ConfigError(f"tuning.{n}", v, f"must be an integer >= {low}")
         # only the paper's subregion search (paper-pso on the linear scale) splits the box
-        split = self.method == "paper-pso" and self.scale == "linear"
+        split = not self.robust
         if split and self.subregions ** len(self.parameters) > MAX_SUBREGIONS:
             raise ConfigError("tuning.subregions", self.subregions,
                               f"subregions^{len(self.parameters)} must be <= {MAX_SUBREGIONS}")
@@ -1091,7 +1091,7 @@ class Tuning:
         _bool("tuning.early_stop", self.early_stop)
         _choice("tuning.method", self.method, TUNING_METHODS)
         _choice("tuning.aggregate", self.aggregate, ("mean", "cvar"))
-        _choice("tuning.sampling", self.sampling, ("random", "sobol"))
+        _choice("tuning.sampling", self.sampling, SAMPLINGS)
         sc_ = self.scale
         scales = [sc_] * len(params) if isinstance(sc_, str) else sc_
         if not isinstance(scales, list | tuple) or len(scales) != len(params) \
