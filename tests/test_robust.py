@@ -194,9 +194,24 @@ def test_observer_switched_off_by_the_search_flies_the_observerless_flight():
     got = simulate_batch(P, sc).raw
     assert np.array_equal(got[0], simulate_batch(off[None, :], sc).raw[0])
     assert not np.array_equal(got[0], got[1])
+    nobs = sc.replace(**{"observer.enabled": False})
     with pytest.raises(ConfigError, match="observer.enabled"):
-        nobs = sc.replace(**{"observer.enabled": False})
         set_design(build_params(nobs)[None, :], nobs, ["observer.enabled"], [[0.7]])
+
+
+def test_cli_refuses_the_observer_switch_without_an_observer(tmp_path, capsys):
+    """One line, exit 2, and no output folder: the check runs before the folder is claimed."""
+    from adaptquad.cli import main
+
+    out = tmp_path / "t"
+    argv = ["tune", "sim3-uncertain", "--set", 'tuning.parameters=["lambda", "observer.enabled"]',
+            "--set", "tuning.lower=[0.1, 0.0]", "--set", "tuning.upper=[5.0, 1.0]",
+            "--set", 'tuning.scale=["log", "linear"]', "--set", "observer.enabled=false",
+            "--out", str(out)]
+    assert main(argv) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "observer.enabled" in err[0]
+    assert not out.exists()
 
 
 def test_subregion_limit_only_for_the_papers_split():

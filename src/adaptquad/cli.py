@@ -284,7 +284,8 @@ def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
     from .results import now_iso, provenance
     from .robust import check_budget, tune_robust
 
-    check_budget(sc)  # before the folder is touched
+    sc.check_tuning()  # before the folder is touched
+    check_budget(sc)
     started = now_iso()
     with open_output(out, "tune", force=args.force, resume=True, rerun_complete=True) as claim:
         bar, close = _progress_bar(con, f"tune {sc.name} ({sc.tuning.method})", None,

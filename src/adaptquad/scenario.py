@@ -1249,6 +1249,9 @@ class Scenario:
                 if p == "adaptation.antiwindup" and kind != "adaptive":
                     raise ConfigError("tuning.parameters", p, f"adaptation.antiwindup is the "
                                       f"adaptive controller's, not controller.kind = {kind!r}'s")
+                if p in ("observer.pole", "observer.enabled") and not self.observer.enabled:
+                    raise ConfigError("tuning.parameters", p, f"{p} in the search needs the "
+                                      "scenario's observer on (observer.enabled = true)")
                 continue
             if p.partition(".")[0] not in own:
                 raise ConfigError("tuning.parameters", p,
