@@ -8,6 +8,8 @@
 - :mod:`.observer`: the disturbance observer (eqs. 45-49) and composite control (eq. 54);
 - :mod:`.index`: the performance index (eqs. 26-31) and the divergence checks;
 - :mod:`.controllers`: one module per controller (the paper's adaptive one: eqs. 9-25);
+- :mod:`.inlining`: a faster ``inline="always"`` for these parts' compilation (numba's IR
+  inliner without its per-block scope copies);
 - :mod:`.driver`: RK4, zero-order hold and the lanes over flights, written once; one compiled
   copy per controller and plant variant (:func:`kernel`).
 """
@@ -24,6 +26,8 @@ import tempfile
 import time
 import types
 from pathlib import Path
+
+from . import inlining  # isort: split
 
 # the common parts, in this order (their rows follow it), then the layout is fixed
 from . import layout, plant  # isort: split
@@ -43,6 +47,8 @@ from . import tracking  # isort: split
 from . import controllers
 
 layout.seal()
+# numba's inline="always" without its per-block scope copies (before anything compiles)
+inlining.install()
 _BUILTIN = tuple(controllers.names())  # registered on import (so in every worker process too)
 
 _HERE = Path(__file__).resolve().parent

@@ -1,0 +1,94 @@
+"""Faster ``inline="always"`` in numba: one copy of the callee's scope per inlining, not one per
+basic block.
+
+Where a cold compilation of a driver goes (``bench/compile_profile.py``, cProfile of
+``kernels.warm``): about a third of it in ``copy.deepcopy`` under numba's
+``InlineWorker.inline_ir``. To inline a function, numba builds the callee's IR afresh
+(``inline_function`` runs the untyped passes on it), then deep-copies it block by block with a new
+memo per block, so every block's copy carries its own copy of the callee's whole scope (every
+variable of the callee, after its own callees were inlined into it): the cost grows with blocks x
+variables, and the parts' functions are inlined into every lane loop and each of its
+specialisations (numba issues #8989 and #9204 describe the same copies).
+
+This module lets the copies of one inlining share the callee's scope instead (what numba-cuda's
+pull request #689 does for its own inliner). That is safe there because the IR being copied was
+built for this one inlining and is discarded afterwards; so the sharing applies only to an
+``inline_ir`` call made by ``inline_function`` for the function it just built (never to the typed
+``InlineOverloads`` path, whose callee IR is cached across call sites), and only for functions of
+adaptquad's own modules and generated drivers: other numba code in the process compiles as
+before. The compiled code is the same: the kernel's outputs are bit-identical with and without
+it (tests), and the compilation of the adaptive driver took 52.6 s instead of 77.1 s on an AMD EPYC
+(Zen 3), one run each (README, Performance).
+
+Installed on import of :mod:`adaptquad.kernels` when numba's inliner has the expected shape;
+``ADAPTQUAD_FAST_INLINE=0`` leaves numba untouched.
+"""
+
+from __future__ import annotations
+
+import os
+
+from numba.core import inline_closurecall, ir
+
+_PREFIXES = ("adaptquad.", "adaptquad_driver_")
+_stack: list = []  # the functions whose inline_function call is in progress, innermost last
+_installed = False
+
+
+def _ours(function) -> bool:
+    mod = getattr(function, "__module__", None) or ""
+    return mod.startswith(_PREFIXES)
+
+
+def _share(self, memo):
+    # a copied block keeps the callee's scope (see the module docstring)
+    return self
+
+
+def install() -> bool:
+    """Patch numba's inliner (once per process). Returns whether the patch is in place: not when
+    ``ADAPTQUAD_FAST_INLINE=0``, nor when numba's ``InlineWorker`` or ``ir.Scope`` no longer have
+    the shape this was written against (then numba compiles as it always did)."""
+    global _installed
+    if _installed:
+        return True
+    if os.environ.get("ADAPTQUAD_FAST_INLINE", "1") == "0":
+        return False
+    worker = getattr(inline_closurecall, "InlineWorker", None)
+    if (worker is None or not hasattr(worker, "inline_function")
+            or not hasattr(worker, "inline_ir") or "__deepcopy__" in vars(ir.Scope)):
+        return False
+    inline_function, inline_ir = worker.inline_function, worker.inline_ir
+
+    def fast_inline_function(self, caller_ir, block, i, function, arg_typs=None):
+        _stack.append(function if _ours(function) else None)
+        try:
+            return inline_function(self, caller_ir, block, i, function, arg_typs=arg_typs)
+        finally:
+            _stack.pop()
+
+    def fast_inline_ir(self, caller_ir, block, i, callee_ir, callee_freevars, arg_typs=None):
+        fresh = (bool(_stack) and _stack[-1] is not None
+                 and getattr(callee_ir.func_id, "func", None) is _stack[-1]
+                 and "__deepcopy__" not in vars(ir.Scope))
+        if not fresh:
+            return inline_ir(self, caller_ir, block, i, callee_ir, callee_freevars,
+                             arg_typs=arg_typs)
+        ir.Scope.__deepcopy__ = _share
+        try:
+            return inline_ir(self, caller_ir, block, i, callee_ir, callee_freevars,
+                             arg_typs=arg_typs)
+        finally:
+            del ir.Scope.__deepcopy__
+
+    fast_inline_function.__wrapped__ = inline_function
+    fast_inline_ir.__wrapped__ = inline_ir
+    worker.inline_function = fast_inline_function
+    worker.inline_ir = fast_inline_ir
+    _installed = True
+    return True
+
+
+def installed() -> bool:
+    """Whether :func:`install` patched numba's inliner in this process."""
+    return _installed
