@@ -201,8 +201,8 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     }
 
     # ---- compile time / cache ------------------------------------------------------------
-    fly_batch = kernel("adaptive").fly_batch
-    already = len(fly_batch.signatures) > 0
+    fly_blocks = kernel("adaptive").fly_blocks  # the compiled part of fly_batch
+    already = len(fly_blocks.signatures) > 0
     Psmall = np.tile(P0, (2, 1))
     small_steps = min(n_steps, 100)
     t0 = time.perf_counter()
@@ -211,7 +211,7 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     t0 = time.perf_counter()
     _run_kernel(Psmall, dt, ratio, small_steps)
     t_warm = time.perf_counter() - t0
-    stats = fly_batch.stats
+    stats = fly_blocks.stats
     hits = sum(stats.cache_hits.values())
     misses = sum(stats.cache_misses.values())
     out.update({
@@ -224,10 +224,8 @@ def run_bench(n_flights: int = 512, seed: int = 0,
         "numba_cache_misses": int(misses),
         "numba_cache_dir": stats.cache_path,
     })
-    try:
-        out["threading_layer"] = numba.threading_layer()
-    except ValueError:
-        pass
+    # the kernel's blocks run on Python threads, the compiled code without the GIL (fly_batch)
+    out["threading_layer"] = "threads (nogil)"
     log(f"compile {out['compile_s']:.3f} s (cache hits {hits}, misses {misses})")
 
     rng = np.random.default_rng(seed)

@@ -1,5 +1,5 @@
 """The driver: fixed-step RK4 with the controller sampled every ``ratio`` steps and held
-(zero-order hold), over blocks of ``W`` flights (lanes), in parallel over blocks.
+(zero-order hold), over blocks of ``W`` flights (lanes), the blocks on several threads.
 
 This file is a template: :func:`adaptquad.kernels.kernel` writes one copy per controller with the
 marked import below naming that controller's module, so that each controller gets its own
@@ -35,10 +35,13 @@ keeps computing finite numbers until the whole block has finished.
 
 from __future__ import annotations
 
+import itertools
 import math
+import threading
 
+import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numba.extending import register_jitable
 
 import adaptquad.kernels.controllers.adaptive as C  # @controller
@@ -360,14 +363,10 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense):
             _finalize(B, ln, ST_OK, t_final, n_samples, t_final, tc, S[idx[ln]])
 
 
-@njit(parallel=True, **_JIT)
-def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
-    """Run every row of P as an independent flight (blocks of W lanes, parallel over blocks).
-
-    ``P`` (n, N_P) parameter rows; ``S`` (n, N_S) receives the summaries; ``R`` (n, n_rec, N_R)
-    the records (n_rec may be 0). Flights are grouped by the observer's structure (block-diagonal
-    first), so that a block of lanes takes one path.
-    """
+@njit(**_JIT)
+def _order(P):
+    """The flights' order for the blocks: block-diagonal observers first, so that a block of
+    lanes takes one path. Returns (order, number of block-diagonal flights)."""
     n = P.shape[0]
     order = np.empty(n, dtype=np.int64)
     ns = 0
@@ -380,9 +379,19 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
         if P[i, disturbance.P_OBS_BLOCK] == 0.0:
             order[ns + nd] = i
             nd += 1
+    return order, ns
+
+
+@njit(nogil=True, **_JIT)
+def fly_blocks(P, dt, ratio, n_steps, record_every, S, R, order, ns, b0, b1):
+    """Blocks b0 .. b1 - 1 of the flights in ``order`` (:func:`_order`; its first ``ns`` are
+    block-diagonal): W flights each, serially, without the GIL (:func:`fly_batch` runs blocks
+    on several threads at once)."""
+    n = P.shape[0]
     nbs = (ns + W - 1) // W
-    nbd = (nd + W - 1) // W
-    for bi in prange(nbs + nbd):
+    B = np.zeros(N_ROWS * W)
+    idx = np.empty(W, dtype=np.int64)
+    for bi in range(b0, b1):
         if bi < nbs:
             start = bi * W
             cnt = min(W, ns - start)
@@ -391,13 +400,57 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
             start = ns + (bi - nbs) * W
             cnt = min(W, n - start)
             dense = True
-        B = np.zeros(N_ROWS * W)
-        idx = np.empty(W, dtype=np.int64)
+        B[:] = 0.0
         for ln in range(W):
             src = order[start + min(ln, cnt - 1)]  # pad with the last valid flight
             idx[ln] = src
             load_params(B, ln, P[src], N_P)
         _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, cnt, dense)
+
+
+def n_blocks(P) -> tuple[np.ndarray, int, int]:
+    """(order, ns, number of blocks) of the flights P (:func:`fly_blocks`)."""
+    order, ns = _order(P)
+    return order, ns, (ns + W - 1) // W + (P.shape[0] - ns + W - 1) // W
+
+
+def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
+    """Run every row of P as an independent flight (blocks of W lanes, on
+    ``numba.get_num_threads()`` threads).
+
+    ``P`` (n, N_P) parameter rows; ``S`` (n, N_S) receives the summaries; ``R`` (n, n_rec, N_R)
+    the records (n_rec may be 0). Flights are grouped by the observer's structure (block-diagonal
+    first), so that a block of lanes takes one path. The threads take blocks one at a time as
+    they finish the last (a flight's result does not depend on its block, its thread or their
+    number); the compiled code runs without the GIL. (Python threads rather than numba's
+    ``parallel=True``: the parallel loop's compilation cost 10 s of a cold start, and each call
+    here is one block of 8 flights of milliseconds to seconds, against microseconds to hand it out.)
+    """
+    order, ns, nb = n_blocks(P)
+    threads = min(numba.get_num_threads(), nb)
+    if threads <= 1:
+        fly_blocks(P, dt, ratio, n_steps, record_every, S, R, order, ns, 0, nb)
+        return
+    nxt = itertools.count()
+    errors = []
+
+    def work():
+        try:
+            for bi in iter(nxt.__next__, None):
+                if bi >= nb or errors:
+                    return
+                fly_blocks(P, dt, ratio, n_steps, record_every, S, R, order, ns, bi, bi + 1)
+        except BaseException as e:  # noqa: BLE001 - re-raised in the calling thread
+            errors.append(e)
+
+    pool = [threading.Thread(target=work, daemon=True) for _ in range(threads - 1)]
+    for th in pool:
+        th.start()
+    work()
+    for th in pool:
+        th.join()
+    if errors:
+        raise errors[0]
 
 
 @njit(**_JIT)
