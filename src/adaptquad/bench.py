@@ -201,8 +201,10 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     }
 
     # ---- compile time / cache ------------------------------------------------------------
-    fly_blocks = kernel("adaptive").fly_blocks  # the compiled part of fly_batch
-    already = len(fly_blocks.signatures) > 0
+    kern = kernel("adaptive")
+    # the compiled entry of fly_batch that these flights' blocks take (driver.plan)
+    compiled = kern.entry(*kern.plan(P0[None, :])[1][0][2:])
+    already = len(compiled.signatures) > 0
     Psmall = np.tile(P0, (2, 1))
     small_steps = min(n_steps, 100)
     t0 = time.perf_counter()
@@ -211,7 +213,7 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     t0 = time.perf_counter()
     _run_kernel(Psmall, dt, ratio, small_steps)
     t_warm = time.perf_counter() - t0
-    stats = fly_blocks.stats
+    stats = compiled.stats
     hits = sum(stats.cache_hits.values())
     misses = sum(stats.cache_misses.values())
     out.update({

@@ -151,34 +151,61 @@ def _stem(key: str) -> str:
     return "_".join([kind, *mods])
 
 
-_SPEC = re.compile(r"^# @specialise: (.+)\n@njit\(\*\*_JIT\)\ndef (\w+)\((.*)\):\n", re.M)
+_SPEC = re.compile(r"^# @specialise: (.+)\n(@njit\(.*\))\ndef (\w+)\((.*)\):\n", re.M)
 
 
 def _specialise(text: str) -> str:
-    """Expand every lane loop marked ``# @specialise: f1, f2`` (boolean arguments): one copy
+    """Expand every function marked ``# @specialise: f1, f2`` (boolean arguments): one copy
     per combination of the flags, with the flags as constants, and a dispatcher under the
-    original name that calls the copy for the values it is given."""
+    original name that calls the copy for the values it is given. Inside a copy, a call of
+    another marked function whose flags are passed as this copy's constants calls that
+    function's copy directly, so that compiling one copy compiles only the copies it uses."""
+    marks = list(_SPEC.finditer(text))
+    specs = {m.group(3): ([f.strip() for f in m.group(1).split(",")],
+                          [a.strip() for a in m.group(4).split(",")]) for m in marks}
     out, pos = [], 0
-    for m in _SPEC.finditer(text):
-        flags = [f.strip() for f in m.group(1).split(",")]
-        name, args = m.group(2), [a.strip() for a in m.group(3).split(",")]
+    for m in marks:
+        deco, name = m.group(2), m.group(3)
+        flags, args = specs[name]
         nxt = re.compile(r"^\S", re.M).search(text, m.end())
         end = nxt.start() if nxt else len(text)
         body = text[m.end():end].rstrip() + "\n"
         rest = [a for a in args if a not in flags]
         code, cases = [], []
         for vals in itertools.product((False, True), repeat=len(flags)):
-            vname = f"{name}__" + "".join("1" if v else "0" for v in vals)
-            consts = "".join(f"    {f} = {v}\n" for f, v in zip(flags, vals, strict=True))
-            code.append(f"@njit(**_JIT)\ndef {vname}({', '.join(rest)}):\n{consts}{body}\n\n")
-            cond = " and ".join(f"{f}" if v else f"not {f}" for f, v in
-                                zip(flags, vals, strict=True))
+            vname = _copy_name(name, vals)
+            consts = dict(zip(flags, vals, strict=True))
+            head = "".join(f"    {f} = {v}\n" for f, v in consts.items())
+            code.append(f"{deco}\ndef {vname}({', '.join(rest)}):\n{head}"
+                        f"{_direct_calls(body, specs, consts)}\n\n")
+            cond = " and ".join(f"{f}" if v else f"not {f}" for f, v in consts.items())
             cases.append(f"    {'if' if not cases else 'elif'} {cond}:\n"
                          f"        {vname}({', '.join(rest)})\n")
-        code.append(f"@njit(**_JIT)\ndef {name}({', '.join(args)}):\n{''.join(cases)}\n\n")
+        code.append(f"{deco}\ndef {name}({', '.join(args)}):\n{''.join(cases)}\n\n")
         out += [text[pos:m.start()], *code]
         pos = end
     return "".join(out) + text[pos:]
+
+
+def _copy_name(name: str, vals) -> str:
+    return f"{name}__" + "".join("1" if v else "0" for v in vals)
+
+
+def _direct_calls(body: str, specs: dict, consts: dict) -> str:
+    """``g(a, dense, b)`` -> ``g__1(a, b)`` for a marked g whose flags are all passed as names
+    of constants (``consts``) of the copy being written."""
+    for g, (flags, args) in specs.items():
+        def repl(mm, flags=flags, args=args, g=g):
+            actual = [a.strip() for a in mm.group(1).split(",")]
+            if len(actual) != len(args) or any(actual[args.index(f)] not in consts
+                                               for f in flags):
+                return mm.group(0)
+            vals = [consts[actual[args.index(f)]] for f in flags]
+            kept = [a for a, formal in zip(actual, args, strict=True) if formal not in flags]
+            return f"{_copy_name(g, vals)}({', '.join(kept)})"
+
+        body = re.sub(rf"\b{g}\(([^()]*)\)", repl, body)
+    return body
 
 
 def kernel(kind: str = "adaptive") -> types.ModuleType:
@@ -213,14 +240,21 @@ def kernel(kind: str = "adaptive") -> types.ModuleType:
 
 
 def warm(kind: str = "adaptive") -> float:
-    """Compile controller ``kind``'s driver (or load it from the cache): one flight of no steps
-    with the argument types every caller passes. Returns the seconds it took."""
+    """Compile controller ``kind``'s driver (or load it from the cache): flights of no steps
+    with the argument types every caller passes, through the two block entries the built-in
+    scenarios fly (block-diagonal observers, with the plant's or the estimate's model; a dense
+    observer's entry compiles when one first flies). Returns the seconds it took."""
     import numpy as np
 
     t0 = time.perf_counter()
     mod = kernel(kind)
     S, R = mod.empty_outputs(1, 0)
-    mod.fly_batch(np.zeros((1, mod.N_P)), 1e-3, 1, 0, 1, S, R)
+    P = np.zeros((2, mod.N_P))
+    P[:, disturbance.P_OBS_BLOCK] = 1.0  # block-diagonal observers (the paper's), the model
+    P[1, observer.P_OBS_ON] = 1.0        # the plant's (flight 0) or the live estimate (flight 1)
+    P[1, observer.P_OBS_MODEL] = observer.MODEL_ESTIMATE
+    for i in range(2):  # one block each: the two entries every built-in scenario flies
+        mod.fly_batch(P[i:i + 1], 1e-3, 1, 0, 1, S, R)
     return time.perf_counter() - t0
 
 

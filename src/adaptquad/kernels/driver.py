@@ -280,15 +280,17 @@ def _finalize(B, ln, status, t_end, n_samples, t_final, tc, S):
 # ------------------------------------------------------------------------------------------------
 # One block of W flights
 # ------------------------------------------------------------------------------------------------
+# @specialise: dense, m1_used
 @njit(**_JIT)
-def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense):
-    """Fly the W lanes of B; lane ln < n_valid is flight idx[ln] (rows S[idx[ln]], R[idx[ln]])."""
+def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m1_used):
+    """Fly the W lanes of B; lane ln < n_valid is flight idx[ln] (rows S[idx[ln]], R[idx[ln]]).
+    ``dense``: the lanes' observers are dense (not block-diagonal); ``m1_used``: one of them
+    uses the live estimate as its model (:func:`plan`)."""
     alive = np.zeros(W, dtype=np.bool_)
     any_xy = False
     any_ref = False
     any_sched = False
     any_stop = False
-    m1_used = False
     for ln in range(W):
         _init_lane(B, ln)
         alive[ln] = ln < n_valid
@@ -296,9 +298,6 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense):
             any_xy = any_xy or par(B, plant.P_XY_ON, ln) != 0.0
             any_sched = any_sched or int(par(B, plant.P_NSCHED, ln)) > 0
             any_stop = any_stop or par(B, index.P_STOP_AT, ln) < math.inf
-            m1_used = m1_used or (par(B, observer.P_OBS_ON, ln) != 0.0
-                                  and par(B, observer.P_OBS_MODEL, ln)
-                                  == observer.MODEL_ESTIMATE)
             any_ref = any_ref or reference.active(B, ln)
     tc = dt * ratio
     t_final = dt * n_steps
@@ -363,55 +362,41 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense):
             _finalize(B, ln, ST_OK, t_final, n_samples, t_final, tc, S[idx[ln]])
 
 
-@njit(**_JIT)
-def _order(P):
-    """The flights' order for the blocks: block-diagonal observers first, so that a block of
-    lanes takes one path. Returns (order, number of block-diagonal flights)."""
-    n = P.shape[0]
-    order = np.empty(n, dtype=np.int64)
-    ns = 0
-    for i in range(n):
-        if P[i, disturbance.P_OBS_BLOCK] != 0.0:
-            order[ns] = i
-            ns += 1
-    nd = 0
-    for i in range(n):
-        if P[i, disturbance.P_OBS_BLOCK] == 0.0:
-            order[ns + nd] = i
-            nd += 1
-    return order, ns
-
-
+# @specialise: dense, m1_used
 @njit(nogil=True, **_JIT)
-def fly_blocks(P, dt, ratio, n_steps, record_every, S, R, order, ns, b0, b1):
-    """Blocks b0 .. b1 - 1 of the flights in ``order`` (:func:`_order`; its first ``ns`` are
-    block-diagonal): W flights each, serially, without the GIL (:func:`fly_batch` runs blocks
-    on several threads at once)."""
-    n = P.shape[0]
-    nbs = (ns + W - 1) // W
+def fly_block(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, dense, m1_used):
+    """One block: the flights order[start : start + cnt] (cnt <= W; the last one pads the
+    block), without the GIL. The flags are those :func:`plan` gives the block; each value
+    pair is its own compiled entry (``fly_block__01``...), compiled when first flown."""
     B = np.zeros(N_ROWS * W)
     idx = np.empty(W, dtype=np.int64)
-    for bi in range(b0, b1):
-        if bi < nbs:
-            start = bi * W
-            cnt = min(W, ns - start)
-            dense = False
-        else:
-            start = ns + (bi - nbs) * W
-            cnt = min(W, n - start)
-            dense = True
-        B[:] = 0.0
-        for ln in range(W):
-            src = order[start + min(ln, cnt - 1)]  # pad with the last valid flight
-            idx[ln] = src
-            load_params(B, ln, P[src], N_P)
-        _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, cnt, dense)
+    for ln in range(W):
+        src = order[start + min(ln, cnt - 1)]  # pad with the last valid flight
+        idx[ln] = src
+        load_params(B, ln, P[src], N_P)
+    _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, cnt, dense, m1_used)
 
 
-def n_blocks(P) -> tuple[np.ndarray, int, int]:
-    """(order, ns, number of blocks) of the flights P (:func:`fly_blocks`)."""
-    order, ns = _order(P)
-    return order, ns, (ns + W - 1) // W + (P.shape[0] - ns + W - 1) // W
+def plan(P):
+    """The blocks of the flights P: (order, blocks), ``blocks`` a list of (start, count, dense,
+    m1_used) over ``order``. Block-diagonal observers first, so that a block takes one path;
+    ``m1_used`` when one of the block's observers uses the live estimate as its model."""
+    P = np.asarray(P)
+    blk = P[:, disturbance.P_OBS_BLOCK] != 0.0
+    m1 = (P[:, observer.P_OBS_ON] != 0.0) & (P[:, observer.P_OBS_MODEL] == observer.MODEL_ESTIMATE)
+    order = np.concatenate([np.flatnonzero(blk), np.flatnonzero(~blk)]).astype(np.int64)
+    ns = int(blk.sum())
+    blocks = []
+    for lo, hi, dense in ((0, ns, False), (ns, P.shape[0], True)):
+        for start in range(lo, hi, W):
+            cnt = min(W, hi - start)
+            blocks.append((start, cnt, dense, bool(m1[order[start:start + cnt]].any())))
+    return order, blocks
+
+
+def entry(dense, m1_used):
+    """The compiled entry :func:`fly_block` for the flags of a block."""
+    return globals()[f"fly_block__{int(bool(dense))}{int(bool(m1_used))}"]
 
 
 def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
@@ -420,16 +405,20 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
 
     ``P`` (n, N_P) parameter rows; ``S`` (n, N_S) receives the summaries; ``R`` (n, n_rec, N_R)
     the records (n_rec may be 0). Flights are grouped by the observer's structure (block-diagonal
-    first), so that a block of lanes takes one path. The threads take blocks one at a time as
-    they finish the last (a flight's result does not depend on its block, its thread or their
-    number); the compiled code runs without the GIL. (Python threads rather than numba's
+    first), so that a block of lanes takes one path (:func:`plan`). The threads take blocks one at
+    a time as they finish the last (a flight's result does not depend on its block, its thread or
+    their number); the compiled code runs without the GIL. (Python threads rather than numba's
     ``parallel=True``: the parallel loop's compilation cost 10 s of a cold start, and each call
-    here is one block of 8 flights of milliseconds to seconds, against microseconds to hand it out.)
+    here is one block of 8 flights of milliseconds to seconds, against microseconds to hand it
+    out.) A block's compiled entry is compiled the first time a block with its flags flies, so
+    a first run compiles only the paths its flights take.
     """
-    order, ns, nb = n_blocks(P)
-    threads = min(numba.get_num_threads(), nb)
+    order, blocks = plan(P)
+    runs = [(entry(d, m), start, cnt) for start, cnt, d, m in blocks]
+    threads = min(numba.get_num_threads(), len(runs))
     if threads <= 1:
-        fly_blocks(P, dt, ratio, n_steps, record_every, S, R, order, ns, 0, nb)
+        for f, start, cnt in runs:
+            f(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt)
         return
     nxt = itertools.count()
     errors = []
@@ -437,9 +426,10 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
     def work():
         try:
             for bi in iter(nxt.__next__, None):
-                if bi >= nb or errors:
+                if bi >= len(runs) or errors:
                     return
-                fly_blocks(P, dt, ratio, n_steps, record_every, S, R, order, ns, bi, bi + 1)
+                f, start, cnt = runs[bi]
+                f(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt)
         except BaseException as e:  # noqa: BLE001 - re-raised in the calling thread
             errors.append(e)
 
