@@ -11,7 +11,6 @@ import math
 import types
 
 import numpy as np
-from numba import njit
 from numba.core import inline_closurecall, ir
 
 from adaptquad.kernels import inlining
@@ -78,7 +77,6 @@ def test_same_bits_with_and_without_the_patch(monkeypatch):
     assert len(calls) == n
     assert ours.tobytes() == plain.tobytes()
     # and both are the Python function's values (the loop and branches compiled correctly)
-    mod = _compile("adaptquad._probe_inlining_py")
     xs = np.random.default_rng(3).uniform(-4.0, 4.0, 2000)
 
     def py_leaf(x, k):
@@ -93,7 +91,6 @@ def test_same_bits_with_and_without_the_patch(monkeypatch):
 
     want = np.array([py_mid(x) - py_leaf(x * 0.5, 4) for x in xs])
     assert ours.tobytes() == want.tobytes()
-    assert mod is not None
 
 
 def test_other_modules_untouched(monkeypatch):
@@ -111,8 +108,3 @@ def test_opt_out(monkeypatch):
     assert inlining.install() is False
     assert inline_closurecall.InlineWorker.inline_ir is before
 
-
-def test_njit_untouched_elsewhere():
-    # a plain njit function (no inlining at all) is unaffected
-    f = njit(lambda x: x * 2.0 + 1.0)
-    assert f(3.0) == 7.0

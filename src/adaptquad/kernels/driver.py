@@ -416,10 +416,6 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
     order, blocks = plan(P)
     runs = [(entry(d, m), start, cnt) for start, cnt, d, m in blocks]
     threads = min(numba.get_num_threads(), len(runs))
-    if threads <= 1:
-        for f, start, cnt in runs:
-            f(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt)
-        return
     nxt = itertools.count()
     errors = []
 
@@ -433,6 +429,7 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
         except BaseException as e:  # noqa: BLE001 - re-raised in the calling thread
             errors.append(e)
 
+    # this thread works too: with one thread, no other is started
     pool = [threading.Thread(target=work, daemon=True) for _ in range(threads - 1)]
     for th in pool:
         th.start()

@@ -17,8 +17,8 @@ built for this one inlining and is discarded afterwards; so the sharing applies 
 ``InlineOverloads`` path, whose callee IR is cached across call sites), and only for functions of
 adaptquad's own modules and generated drivers: other numba code in the process compiles as
 before. The compiled code is the same: the kernel's outputs are bit-identical with and without
-it (tests), and the compilation of the adaptive driver took 52.6 s instead of 77.1 s on an AMD EPYC
-(Zen 3), one run each (README, Performance).
+it (tests; ``bench/golden.py``). What it saves is measured in bench/README.md ("Issue 13's cold
+start", ``python bench/compile_profile.py``).
 
 Installed on import of :mod:`adaptquad.kernels` when numba's inliner has the expected shape;
 ``ADAPTQUAD_FAST_INLINE=0`` leaves numba untouched.
