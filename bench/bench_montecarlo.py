@@ -32,9 +32,10 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
 
-    import numba
+    import importlib
 
-    from adaptquad import montecarlo as mc
+    import numba
+    mc = importlib.import_module("adaptquad.montecarlo")  # the module, not the API function
     from adaptquad.kernels import kernel
     empty_outputs, fly_batch = kernel().empty_outputs, kernel().fly_batch
     from adaptquad.scenario import load_scenario

@@ -121,7 +121,8 @@ def main(argv=None) -> int:
 
 
 def _parts_1_to_3(samples: int, res: dict) -> None:
-    from adaptquad import montecarlo as mc
+    import importlib
+    mc = importlib.import_module("adaptquad.montecarlo")  # the module, not the API function
     from adaptquad.scenario import load_scenario
     from adaptquad.simulate import build_params, set_gains, simulate, simulate_batch
 

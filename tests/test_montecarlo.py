@@ -8,18 +8,21 @@ the true plant moves while the controller's knowledge does not; bad input is ref
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import numpy as np
 import pytest
 
-from adaptquad import montecarlo as mc
 from adaptquad import uncertainty as U
 from adaptquad.errors import ConfigError
 from adaptquad.kernels import names as K
 from adaptquad.kernels.controllers import adaptive as KA
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, simulate
+
+# the module (adaptquad.montecarlo, an attribute, is the API's function)
+mc = importlib.import_module("adaptquad.montecarlo")
 
 SHORT = {"simulation.duration_s": 1.0}
 

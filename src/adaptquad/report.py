@@ -299,15 +299,15 @@ ROBUST_CONFIGS = (
 def _robustness_section(out: Path, figdir: Path, n: int) -> str:
     """The paper's Table 2 row-1 gains on sim3-uncertain, observer variants on the same
     samples: summary table and ECDF / envelope figures."""
-    from . import montecarlo as mc
     from . import plots
+    from .montecarlo import combine, run_study, write_study
 
     base = _load("sim3-uncertain")
     studies = {}
     for label, sets in ROBUST_CONFIGS:
-        studies[label] = mc.run_study(base.replace(**sets), n)
-    st = mc.combine(studies)
-    summary = mc.write_study(st, out / "robustness", command="reproduce", figures=False)
+        studies[label] = run_study(base.replace(**sets), n)
+    st = combine(studies)
+    summary = write_study(st, out / "robustness", command="reproduce", figures=False)
     plots.save_figure(plots.plot_ecdf(st), figdir / "robustness_ecdf.png")
     env = plots.plot_envelopes(st)
     if env is not None:

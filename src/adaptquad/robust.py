@@ -349,16 +349,16 @@ def validate_candidates(sc: Scenario, space, X: np.ndarray, train, rescore=None,
                         workers=None, dask=None) -> dict:
     """Fly candidates ``X`` (best first), the scenario's gains and the paper's row-1 gains on
     the held-out samples; statistics per candidate and the chosen (best validated) one."""
-    from . import montecarlo as mc
+    from .montecarlo import GainSet, cvar, summarise
 
     t = sc.tuning
-    sets = [mc.GainSet(f"candidate {r + 1}", tuple(zip(space.names, x.tolist(), strict=True)))
+    sets = [GainSet(f"candidate {r + 1}", tuple(zip(space.names, x.tolist(), strict=True)))
             for r, x in enumerate(X)]
     if sc.controller.kind == "adaptive":  # (the paper's gains are the adaptive controller's)
-        sets.append(mc.GainSet("paper row 1", tuple(PAPER_ROW1.items()), "Table 2, row 1"))
+        sets.append(GainSet("paper row 1", tuple(PAPER_ROW1.items()), "Table 2, row 1"))
     n = t.validation_samples if sc.uncertainty.active else 1
     st = _study(sc, n, sets, workers, dask)
-    summary = mc.summarise(st)
+    summary = summarise(st)
     rows = []
     for label, e in summary["gain_sets"].items():
         js = st.tables[label]["j"]
@@ -367,7 +367,7 @@ def validate_candidates(sc: Scenario, space, X: np.ndarray, train, rescore=None,
             "label": label, "gains": {k: v for k, v in e["gains"].items()},
             "training_cost": None if r is None else float(train[r]),
             "rescore_cost": None if r is None or rescore is None else float(rescore[r]),
-            "mean": float(np.mean(js)), "cvar95": mc.cvar(js),
+            "mean": float(np.mean(js)), "cvar95": cvar(js),
             "success_rate": e["success_rate"], "success_interval95": e["success_interval95"],
             "diverged": e["diverged"], "settled_rate": e["settled_rate"],
             "terms": {k: float(np.mean(st.tables[label][f"index_{k}"]))
@@ -383,9 +383,9 @@ def validate_candidates(sc: Scenario, space, X: np.ndarray, train, rescore=None,
 
 def _study(sc: Scenario, n: int, sets, workers, dask):
     """run_study on the validation stream (a thin wrapper so the stream is explicit)."""
-    from . import montecarlo as mc
+    from .montecarlo import run_study
 
-    return mc.run_study(sc, n, seed=sc.uncertainty.seed, gain_sets=sets, record=0,
+    return run_study(sc, n, seed=sc.uncertainty.seed, gain_sets=sets, record=0,
                         workers=workers, dask=dask, stream=STREAM_VALID)
 
 

@@ -1507,8 +1507,40 @@ def parse_value(text: str, field: str = "--set") -> Any:
     return value
 
 
-def load_scenario(source: str | Path) -> Scenario:
-    """Load a built-in scenario by name (see :func:`list_scenarios`) or a TOML file."""
+def load_scenario(source: str | Path, overrides: dict | None = None) -> Scenario:
+    """Load a built-in scenario by name or a scenario TOML file, and validate it.
+
+    Parameters
+    ----------
+    source : str or path
+        A built-in scenario's name (``"sim1"``, ``"sim2"``, ``"sim3"``, ``"sim3-uncertain"``,
+        ``"hover"``, ``"figure8"``, ``"waypoints"``; :func:`list_scenarios`) or the path of a
+        scenario file (schema: docs/scenario-schema.md). A file's relative paths (its
+        ``vehicle = "my-vehicle.toml"``) are taken from the file's folder.
+    overrides : dict, optional
+        Dotted field -> value, applied after loading as the command line's ``--set`` is:
+        ``{"gains.lambda": 2.0, "simulation.duration_s": 5.0}`` (SI units, angles in rad).
+
+    Returns
+    -------
+    Scenario
+        Frozen and validated; :meth:`Scenario.replace` gives a modified copy.
+
+    Raises
+    ------
+    ConfigError
+        A missing file, an unknown field, or a value out of range: the message names the
+        field, the value and what is allowed.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"gains.lambda": 2.0})
+    >>> sc.gains.lambda_
+    (2.0, 2.0, 2.0, 2.0)
+    >>> sc.simulation.duration_s, sc.simulation.dt_s
+    (15.0, 0.001)
+    """
     from .fileio import decode_text, parse_toml, read_toml
 
     src = str(source)
@@ -1529,7 +1561,8 @@ def load_scenario(source: str | Path) -> Scenario:
                               f"({', '.join(builtin_names())})")
         data = read_toml(p, "scenario file")
         base = p.parent
-    return scenario_from_dict(data, base_dir=base)
+    sc = scenario_from_dict(data, base_dir=base)
+    return apply_overrides(sc, overrides) if overrides else sc
 
 
 def builtin_names() -> list[str]:

@@ -1,0 +1,182 @@
+"""The two functions of the top-level API that are not simply re-exported from a submodule.
+
+:func:`montecarlo` flies a robustness study with gains given as plain Python values, and
+:func:`tune` runs whichever tuning the scenario's ``[tuning]`` section asks for (the paper's
+subregion PSO, or the robust tuning with held-out validation), as ``adaptquad montecarlo`` and
+``adaptquad tune`` do. Both are re-exported as ``adaptquad.montecarlo`` and ``adaptquad.tune``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+from .scenario import Scenario
+
+__all__ = ["montecarlo", "tune"]
+
+
+def _gain_sets(gains) -> list:
+    from .montecarlo import GainSet, _check_gains, load_gain_set
+
+    if gains is None:
+        return []
+    if isinstance(gains, str | Path | GainSet):
+        gains = [gains]
+    if isinstance(gains, Mapping):
+        items = list(gains.items())
+    elif isinstance(gains, list | tuple):
+        items = [(None, g) for g in gains]
+    else:
+        raise ConfigError("gains", type(gains).__name__, "must be a dict label -> gains, or a "
+                          "list of result.json / TOML paths or GainSets")
+    out = []
+    for label, g in items:
+        if isinstance(g, GainSet):
+            out.append(g if label is None else GainSet(str(label), g.gains, g.source))
+        elif isinstance(g, str | Path):
+            out.append(load_gain_set(g, None if label is None else str(label)))
+        elif isinstance(g, Mapping) and label is not None:
+            out.append(GainSet(str(label), _check_gains(f"gains[{label!r}]", dict(g)),
+                               source="python"))
+        else:
+            raise ConfigError("gains", g, "each entry must be a dict of gains (under a label), "
+                              "a result.json / TOML path, or a GainSet")
+    return out
+
+
+def montecarlo(sc: Scenario, n_samples: int = 1000, *, gains=None, seed: int | None = None,
+               include_scenario: bool = True, record: int = 200, workers: int | None = None,
+               dask: str | None = None, out_dir: str | Path | None = None,
+               progress: Callable[[int, int], None] | None = None):
+    """Fly a Monte-Carlo robustness study: ``n_samples`` draws of the scenario's uncertainty.
+
+    Every gain set flies the same samples (common random numbers): sample ``i`` is the same
+    flight whatever ``n_samples``, the chunking or the workers, and
+    ``simulate(sc, sample=i)`` replays it with its trajectory recorded. The same study as
+    ``adaptquad montecarlo``; :func:`adaptquad.montecarlo.write_study` writes its files.
+
+    Parameters
+    ----------
+    sc : Scenario
+        Its ``[uncertainty]`` section draws the true plant (mass, inertias, rotor constants as
+        factors), the initial state and the disturbance's amplitude and phase; an empty
+        section gives ``n_samples`` identical flights.
+    n_samples : int, default 1000
+        Samples ``0 .. n_samples - 1`` (at most 10,000,000).
+    gains : dict or list, optional
+        Gain sets flown beside the scenario's own gains: a dict ``label -> gains``, where
+        ``gains`` is a dict of gain values (``{"lambda": 0.8, "gamma1": 0.3}``; a list of 4
+        gives one value per output z, phi, theta, psi), the path of a ``tune`` result.json or
+        of a TOML file of gains; or a list of such paths.
+    seed : int, optional
+        Sampling seed; default ``sc.uncertainty.seed``.
+    include_scenario : bool, default True
+        Fly the scenario's own gains too, labelled ``"scenario"``.
+    record : int, default 200
+        The first ``record`` samples keep their outputs (about 400 points each) for
+        :func:`adaptquad.plots.plot_envelopes`.
+    workers : int, optional
+        Worker processes (default: this process, the kernel on every core).
+    dask : str, optional
+        A Dask scheduler address instead of local workers.
+    out_dir : path, optional
+        Checkpoint folder: finished chunks are reused when the study is run again.
+    progress : callable, optional
+        ``progress(done, total)`` after each chunk of flights.
+
+    Returns
+    -------
+    Study
+        ``study.tables[label][metric]`` holds one value per sample (``"j"``, ``"success"``,
+        ``"settling_z"`` in s, ``"rms_phi"`` in rad, ...); :func:`adaptquad.summarise` gives
+        success rates with 95 % intervals, means, CVaR95 and the worst samples.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3-uncertain")
+    >>> study = aq.montecarlo(sc, 16, gains={"slow": {"lambda": 0.4}}, record=0)
+    >>> sorted(study.tables)
+    ['scenario', 'slow']
+    >>> study.tables["slow"]["j"].shape
+    (16,)
+    >>> summary = aq.summarise(study)
+    >>> 0.0 <= summary["gain_sets"]["slow"]["success_rate"] <= 1.0
+    True
+    """
+    from .montecarlo import run_study
+
+    return run_study(sc, n_samples, seed=seed, gain_sets=_gain_sets(gains),
+                     include_scenario=include_scenario, record=record, workers=workers,
+                     dask=dask, out_dir=out_dir, progress=progress)
+
+
+def tune(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None = None,
+         dask: str | None = None, progress: Callable[[int, int], None] | None = None,
+         force: bool = False) -> dict[str, Any]:
+    """Tune the scenario's gains as its ``[tuning]`` section says; return ``result.json``.
+
+    Two tunings, chosen by the section (as ``adaptquad tune`` chooses):
+
+    * the paper's (``tuning.method = "paper-pso"`` with ``tuning.scale = "linear"``, as in
+      ``sim3``): the PSO of eqs. 32-39 over ``tuning.subregions ** d`` subregions of the
+      box (Remark 2), each candidate scored by one flight on the scenario's index
+      (eqs. 26-31);
+    * the robust tuning (any other method or scale, as in ``sim3-uncertain``):
+      ``tuning.method`` (``de``, ``cmaes``, ``spso``, ``random``,
+      ``paper-pso``) over the search space, each candidate scored on ``tuning.samples``
+      uncertain flights, the best re-scored and validated on ``tuning.validation_samples``
+      held-out flights beside the paper's Table 2 row-1 gains (:mod:`adaptquad.robust`).
+
+    Seeded (``tuning.seed``): the result is the same for any number of workers and executor.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario whose gains are tuned (``tuning.parameters``, ``tuning.lower`` /
+        ``tuning.upper`` or ``tuning.box``, ``tuning.budget`` in flights, ...; see the
+        scenario schema).
+    out_dir : path, optional
+        Folder for checkpoints and ``result.json``; a run with the same spec resumes from it.
+        ``None`` keeps everything in memory.
+    workers : int, optional
+        Worker processes (default: this process, the kernel on every core).
+    dask : str, optional
+        A Dask scheduler address instead of local workers.
+    progress : callable, optional
+        ``progress(done, total)``: subregions (paper's tuning) or flights (robust tuning).
+    force : bool, default False
+        Replace a tuning of another spec found in ``out_dir`` instead of refusing it.
+
+    Returns
+    -------
+    dict
+        The content of ``result.json``. Both tunings give ``"best_gains"`` (gain name ->
+        value, e.g. ``{"lambda": 0.82, "gamma1": 0.32, "k_d": 0.57}``) and ``"best_cost"``
+        (the index, dimensionless). The robust tuning adds ``"chosen_gains"`` (the best
+        validated candidate, equal to ``"best_gains"``), ``"validation"`` (per candidate:
+        mean, CVaR95, success rate, each term) and ``"history"``.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 2.0,
+    ...     "tuning.subregions": 1, "tuning.particles": 4, "tuning.iterations": 2})
+    >>> res = aq.tune(sc)
+    >>> sorted(res["best_gains"])
+    ['gamma1', 'k_d', 'lambda']
+    >>> res["n_evaluations"]  # 4 particles x (1 + 2 iterations)
+    12
+    """
+    if sc.tuning.robust:
+        from .robust import tune_robust
+
+        return tune_robust(sc, out_dir, workers=workers, dask=dask, progress=progress,
+                           force=force)
+    from .objective import tune_scenario
+
+    res = tune_scenario(sc, out_dir, workers=workers, dask=dask, progress=progress, force=force)
+    return res.to_json_dict()
