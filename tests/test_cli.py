@@ -176,12 +176,14 @@ def test_quiet_prints_nothing_on_stdout(tmp_path, capsys):
 
 
 def test_keyboard_interrupt_returns_130(tmp_path, monkeypatch, capsys):
-    import adaptquad.simulate
+    import importlib
+
+    sim_mod = importlib.import_module("adaptquad.simulate")  # the attribute is the function
 
     def boom(sc, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(adaptquad.simulate, "simulate", boom)
+    monkeypatch.setattr(sim_mod, "simulate", boom)
     assert main(["simulate", "hover", *FAST, "--out", str(tmp_path / "o")]) == 130
     _, err = _err_lines(capsys)
     assert len(err) == 1 and "interrupted" in err[0]

@@ -222,9 +222,10 @@ def test_foreign_folder_is_never_cleared(tmp_path, capsys):
 
 
 def test_interrupted_simulate_folder_is_accepted_by_a_rerun(tmp_path, capsys, monkeypatch):
-    import adaptquad.simulate
+    import importlib
 
-    real = adaptquad.simulate.simulate
+    sim_mod = importlib.import_module("adaptquad.simulate")  # the attribute is the function
+    real = sim_mod.simulate
     calls = []
 
     def interrupted(sc, gains=None, **kwargs):
@@ -234,10 +235,10 @@ def test_interrupted_simulate_folder_is_accepted_by_a_rerun(tmp_path, capsys, mo
         return real(sc, gains, **kwargs)
 
     out = tmp_path / "s2"
-    monkeypatch.setattr(adaptquad.simulate, "simulate", interrupted)
+    monkeypatch.setattr(sim_mod, "simulate", interrupted)
     assert main(["simulate", "sim2", *D, "--out", str(out)]) == 130
     assert _manifest(out)["state"] == "incomplete"
-    monkeypatch.setattr(adaptquad.simulate, "simulate", real)
+    monkeypatch.setattr(sim_mod, "simulate", real)
     capsys.readouterr()
     assert main(["simulate", "sim2", *D, "--out", str(out)]) == 0  # no --force needed
     assert _manifest(out)["state"] == "complete"

@@ -43,6 +43,7 @@ _API = {
     "summarise": "montecarlo",
     "Study": "montecarlo",
     "tune": "api",
+    "apply_gains": "api",
     "ConfigError": "errors",
 }
 

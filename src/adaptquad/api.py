@@ -1,9 +1,10 @@
-"""The two functions of the top-level API that are not simply re-exported from a submodule.
+"""The functions of the top-level API that are not simply re-exported from a submodule.
 
-:func:`montecarlo` flies a robustness study with gains given as plain Python values, and
+:func:`montecarlo` flies a robustness study with gains given as plain Python values,
 :func:`tune` runs whichever tuning the scenario's ``[tuning]`` section asks for (the paper's
 subregion PSO, or the robust tuning with held-out validation), as ``adaptquad montecarlo`` and
-``adaptquad tune`` do. Both are re-exported as ``adaptquad.montecarlo`` and ``adaptquad.tune``.
+``adaptquad tune`` do, and :func:`apply_gains` writes tuned gains back into a scenario. All
+three are re-exported at the top level (``adaptquad.tune``, ...).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Any
 from .errors import ConfigError
 from .scenario import Scenario
 
-__all__ = ["montecarlo", "tune"]
+__all__ = ["montecarlo", "tune", "apply_gains"]
 
 
 def _gain_sets(gains) -> list:
@@ -180,3 +181,77 @@ def tune(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None
 
     res = tune_scenario(sc, out_dir, workers=workers, dask=dask, progress=progress, force=force)
     return res.to_json_dict()
+
+
+def apply_gains(sc: Scenario, gains: Mapping[str, float]) -> Scenario:
+    """The scenario with tuned gains (and design choices) written into its fields.
+
+    The inverse of a tuning's search space: ``result["chosen_gains"]`` of :func:`tune` (or
+    ``best_gains``) becomes a scenario whose flight is the validated one, ready to be saved as
+    a scenario file (``adaptquad tune`` writes it as ``tuned.toml``) or flown again.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The tuned scenario.
+    gains : dict
+        Gain name -> value, names as in ``tuning.parameters``: the controller's gains
+        (``lambda``, ``gamma1``, ``k_d``, ``gamma2`` for the adaptive controller, eqs. 9-25;
+        ``kp`` ... for the baselines) for all four outputs, or one output's (``gamma1.phi``);
+        and the design parameters ``observer.pole`` (p > 0: both error poles of each
+        exosystem block at -p, rad/s), ``observer.model``, ``adaptation.antiwindup``,
+        ``rotors.priority`` and ``observer.enabled`` as the search codes them (a number in
+        [0, 1] picking a choice) or as the choice itself (``"estimate"``, ``"on"``, ...).
+
+    Returns
+    -------
+    Scenario
+        A validated copy; its ``[gains]`` (or the baseline's own section), ``[observer]``,
+        ``[adaptation]`` and ``[rotors]`` hold the values.
+
+    Raises
+    ------
+    ConfigError
+        A gain the scenario's controller does not have, or a value a scenario file refuses
+        (gains must be > 0: a tuning box whose wall is 0 can return one that only
+        ``simulate(sc, gains=...)`` flies).
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3-uncertain")
+    >>> tuned = aq.apply_gains(sc, {"lambda": 5.2, "k_d": 2.4, "gamma1.z": 0.05,
+    ...                             "observer.enabled": 0.2})
+    >>> tuned.gains.lambda_, tuned.gains.gamma1
+    ((5.2, 5.2, 5.2, 5.2), (0.05, 0.3193, 0.3193, 0.3193))
+    >>> tuned.observer.enabled
+    False
+    """
+    from .scenario import DESIGN_NAMES, OUTPUTS
+    from .simulate import design_choice
+
+    kind = sc.controller.kind
+    section = "gains" if kind == "adaptive" else kind
+    current = sc.controller_gains()
+    overrides: dict[str, Any] = {}
+    for name, v in dict(gains).items():
+        if name in DESIGN_NAMES:
+            if name == "observer.pole":
+                overrides["observer.poles"] = [-float(v), -float(v)]
+                continue
+            choice = v if isinstance(v, str) else design_choice(name, v)
+            overrides[name] = (choice == "on") if name == "observer.enabled" else choice
+            continue
+        base, _, out = name.partition(".")
+        if base not in current or (out and out not in OUTPUTS):
+            raise ConfigError("gains", name, f"not a gain of the {kind} controller "
+                              f"({', '.join(current)}, optionally .z/.phi/.theta/.psi) nor a "
+                              f"design parameter ({', '.join(DESIGN_NAMES)})")
+        key = f"{section}.{base}"
+        vec = list(overrides.get(key, current[base]))
+        if out:
+            vec[OUTPUTS.index(out)] = float(v)
+        else:
+            vec = [float(v)] * 4
+        overrides[key] = vec
+    return sc.replace(**overrides)

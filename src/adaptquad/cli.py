@@ -296,6 +296,7 @@ def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
         finally:
             close()
         claim.begin()
+        tuned = _write_tuned(out, sc, res["chosen_gains"], con)
         write_json(out / "provenance.json",
                    provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
                               started=started))
@@ -314,7 +315,26 @@ def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
                     f"success {100 * r['success_rate']:.1f} %  diverged {r['diverged']}  "
                     f"({_gains_text(r['gains'])})")
     con.out(f"chosen: {_gains_text(res['chosen_gains'])} -> {out / 'result.json'}")
+    if tuned:
+        con.out(f"the tuned scenario: {tuned} (adaptquad simulate {tuned})")
     return 0
+
+
+def _write_tuned(out: Path, sc, gains: dict, con: _Console) -> Path | None:
+    """``out/tuned.toml``: the scenario with the chosen gains in its fields (api.apply_gains);
+    None, with a warning line, when a scenario file cannot hold them (a gain of 0)."""
+    from .api import apply_gains
+    from .results import write_text
+    from .scenario import scenario_to_dict, to_toml
+
+    try:
+        tuned = apply_gains(sc, gains)
+    except ConfigError as exc:
+        con.warn(f"no tuned.toml: {_one_line(exc)}")
+        return None
+    path = out / "tuned.toml"
+    write_text(path, to_toml(scenario_to_dict(tuned)))
+    return path
 
 
 def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
@@ -351,6 +371,7 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
         claim.begin()
         data = result.to_json_dict()
         write_json(out / "result.json", data)
+        tuned = _write_tuned(out, sc, result.best_gains, con)
         write_json(out / "provenance.json",
                    provenance(command=[PROG, *argv], scenario=sc.name, seed=sc.tuning.seed,
                               started=started))
@@ -358,6 +379,8 @@ def _cmd_tune(args, con: _Console, argv: list[str]) -> int:
     gains_text = ", ".join(f"{k} = {v:.6g}" for k, v in result.best_gains.items())
     con.out(f"{sc.name}: best J = {result.best_cost:.6g} at {gains_text} -> "
             f"{out / 'result.json'}")
+    if tuned:
+        con.out(f"the tuned scenario: {tuned} (adaptquad simulate {tuned})")
     return 0
 
 

@@ -54,7 +54,7 @@ _COMMAND = re.compile(r"[a-z][a-z0-9-]*")
 
 # names adaptquad writes (used to recognise folders from before the manifest)
 _FILES = {"scenario.toml", "metrics.json", "trajectory.csv", "trajectory.npz", "provenance.json",
-          "result.json", "spec.json", "REPORT.md", MANIFEST, LOCK_NAME}
+          "result.json", "spec.json", "tuned.toml", "REPORT.md", MANIFEST, LOCK_NAME}
 _FILE_PATTERN = re.compile(r"\d{4}\.(json|npz)|.+\.png|\..+\.tmp")
 
 _claims: dict[str, OutputFolder] = {}  # real path -> the claim of this process
