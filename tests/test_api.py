@@ -156,3 +156,26 @@ def test_cli_tune_writes_the_tuned_scenario(tmp_path, capsys):
     want = aq.apply_gains(load_scenario("sim3-uncertain", ROBUST_SMALL), res["chosen_gains"])
     assert scenario_to_dict(tuned) == scenario_to_dict(want)
     assert "tuned.toml" in capsys.readouterr().out
+
+
+def test_scenario_base(tmp_path):
+    """``base = ...`` starts a scenario file from another: sections override field by field,
+    a vehicle file replaces the base's vehicle, a cycle is refused."""
+    (tmp_path / "v.toml").write_text('name = "mine"\nm = 0.9\nb = 3.9e-5\n')
+    (tmp_path / "a.toml").write_text('base = "sim3-uncertain"\nname = "a"\n'
+                                     'vehicle = "v.toml"\n[gains]\nlambda = 2.0\n')
+    a = aq.load_scenario(tmp_path / "a.toml")
+    ref = load_scenario("sim3-uncertain")
+    assert a.name == "a" and a.vehicle.m == 0.9 and a.vehicle.Ixx == ref.vehicle.Ixx
+    assert a.gains.lambda_ == (2.0,) * 4 and a.gains.gamma1 == ref.gains.gamma1
+    assert a.uncertainty == ref.uncertainty and a.tuning == ref.tuning
+    (tmp_path / "b.toml").write_text('base = "a.toml"\n[simulation]\nduration_s = 2.0\n')
+    b = aq.load_scenario(tmp_path / "b.toml")
+    assert b.simulation.duration_s == 2.0 and b.vehicle == a.vehicle and b.name == "a"
+    (tmp_path / "c.toml").write_text('base = "d.toml"\n')
+    (tmp_path / "d.toml").write_text('base = "c.toml"\n')
+    with pytest.raises(ConfigError, match="cycle"):
+        aq.load_scenario(tmp_path / "c.toml")
+    (tmp_path / "e.toml").write_text('base = "missing.toml"\n')
+    with pytest.raises(ConfigError, match="no such file"):
+        aq.load_scenario(tmp_path / "e.toml")

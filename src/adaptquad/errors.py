@@ -12,7 +12,53 @@ class AdaptquadError(Exception):
 
 
 class ConfigError(AdaptquadError, ValueError):
-    """Invalid input: a scenario, vehicle or option value that is not allowed."""
+    """Invalid input: a scenario, vehicle or option value that is not allowed.
+
+    Every error a user can cause by input is one of these, raised before anything is flown
+    or written where that can be known in advance. Its message is one line,
+    ``"<field> = <value>: <allowed>"`` (the value as a user reads it, cut to 120
+    characters). It is a :class:`ValueError` (and an ``AdaptquadError``), and it pickles
+    (it crosses process boundaries from workers). The command line prints it as
+    ``adaptquad: error: <message>`` on stderr, without a traceback, and exits with status 2.
+
+    Parameters
+    ----------
+    field : str
+        The input at fault: a dotted scenario field (``"gains.lambda"``), a vehicle field
+        (``"vehicle.m"``), a command-line option (``"--samples"``) or an argument name.
+    value : object
+        The value given.
+    allowed : str
+        What is allowed instead, or why the value is refused.
+
+    Attributes
+    ----------
+    field : str
+        As given.
+    value : object
+        As given.
+    allowed : str
+        As given.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> try:
+    ...     aq.load_scenario("sim3", {"gains.lambda": -1.0})
+    ... except aq.ConfigError as exc:
+    ...     print(exc.field, exc.value)
+    ...     print(exc)
+    gains.lambda -1.0
+    gains.lambda = -1.0: must be > 0 (a number or a list of 4)
+    >>> issubclass(aq.ConfigError, ValueError)
+    True
+
+    The command line reports it on stderr and returns exit status 2:
+
+    >>> from adaptquad.cli import main
+    >>> main(["simulate", "sim3", "--set", "gains.lambda=-1"])
+    2
+    """
 
     def __init__(self, field: str, value: object, allowed: str):
         self.field = field

@@ -212,9 +212,75 @@ SUMMARY_METRICS = tuple(
 # ------------------------------------------------------------------------------ the study
 @dataclass
 class Study:
-    """A finished study: the scenario, the gain sets, the sample ids, the drawn values and the
-    per-flight metrics of each gain set (``tables[label][metric] -> (n,)``), plus the recorded
-    outputs of the first ``record`` samples (``envelopes[label]``: t (m,), q and q_d (r, m, 4))."""
+    """A finished Monte-Carlo study, as :func:`adaptquad.montecarlo` returns it.
+
+    Every gain set flew the same ``n`` samples of the scenario's ``[uncertainty]`` (common
+    random numbers): row ``i`` of every array is sample ``ids[i]`` for every gain set.
+    :func:`adaptquad.summarise` turns it into statistics, :func:`write_study` into files and
+    :mod:`adaptquad.plots` (``plot_ecdf``, ``plot_envelopes``, ``plot_sensitivity``) into
+    figures.
+
+    Parameters
+    ----------
+    scenario, seed, gain_sets, ids, values, tables, raw, envelopes, stream : object
+        The attributes of the same names (a Study is built by
+        :func:`adaptquad.montecarlo`).
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario whose uncertainty was flown.
+    seed : int
+        The sampling seed (``simulate(scenario, sample=i, seed=seed)`` replays sample i).
+    gain_sets : list of GainSet
+        The gain sets flown, in order: ``label``, ``gains`` (``(name, value)`` pairs, one
+        per channel, e.g. ``("lambda.z", 0.8193)``) and ``source``; the scenario's own gains
+        first, labelled ``"scenario"``, unless they were left out.
+    ids : numpy.ndarray of int, shape (n,)
+        The sample ids, ``0 .. n - 1``.
+    values : dict of str to numpy.ndarray
+        The drawn value of every uncertain quantity per sample, shape (n,), or (n, 4) for a
+        quantity drawn per channel (``disturbance_amplitude``, ``disturbance_phase_rad``):
+        factors on the vehicle's values for ``m``, ``Ixx``, ``b``, ...; absolute values for
+        the initial state (``roll_deg`` [deg], ``z_m`` [m], ...).
+    tables : dict of str to dict of str to numpy.ndarray
+        ``tables[label][metric]``, shape (n,), per gain set: ``"status_code"``,
+        ``"t_end_s"`` [s], ``"success"`` (bool: completed and every output settled), per
+        output o in z, phi, theta, psi ``"settling_{o}_s"`` [s] (eq. 29; the duration if
+        never settled), ``"settled_{o}"`` (bool), ``"rms_{o}"`` and ``"max_abs_{o}"`` [m or
+        rad], per rotor r in 1-4 ``"lrc_rotor{r}"`` [rad^2/s] and ``"ivcl_rotor{r}"``
+        [rad], the paper's ``"sivcl"``, ``"sst"``, ``"slrs"`` and ``"j_paper"`` (eq. 31 with
+        the divergence penalty), the tracking form's ``"index_track"``,
+        ``"index_settle"``, ``"index_limits"``, ``"index_energy"``, and ``"j"``, the
+        scenario's index (``cost.form``).
+    raw : dict of str to numpy.ndarray
+        Per gain set, the kernel's summary rows, shape (n, n_summary) (see
+        :class:`~adaptquad.Summary`).
+    envelopes : dict of str to dict of str to numpy.ndarray
+        Per gain set with recorded samples, the first r recorded samples' outputs, decimated
+        to about 400 times: ``"t"`` (m,) [s] (sample 0's times), ``"q"`` and ``"qd"``
+        (r, m, 4) [m, rad], NaN after a flight's divergence (in ``"t"`` after sample 0's).
+        Empty when ``record = 0``.
+    stream : int
+        The sampling stream (0: studies and validation; 1: a tuner's training samples).
+    n_samples : int
+        n, the number of samples (property).
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3-uncertain")
+    >>> study = aq.montecarlo(sc, 8, record=2)
+    >>> study.n_samples, study.ids.tolist(), [g.label for g in study.gain_sets]
+    (8, [0, 1, 2, 3, 4, 5, 6, 7], ['scenario'])
+    >>> study.values["m"].shape, study.values["disturbance_phase_rad"].shape
+    ((8,), (8, 4))
+    >>> table = study.tables["scenario"]
+    >>> table["settling_z_s"].shape, table["success"].dtype
+    ((8,), dtype('bool'))
+    >>> study.envelopes["scenario"]["q"].shape
+    (2, 406, 4)
+    """
 
     scenario: Scenario
     seed: int
@@ -228,6 +294,7 @@ class Study:
 
     @property
     def n_samples(self) -> int:
+        """The number of samples flown per gain set."""
         return int(self.ids.size)
 
 
@@ -423,7 +490,50 @@ def _load_chunk(cdir: Path, key):
 
 # ------------------------------------------------------------------------------ summary
 def summarise(study: Study) -> dict:
-    """Per gain set: success rate with its Wilson interval, statistics of every metric."""
+    """The statistics of a study, per gain set: success rate, intervals, tails, worst samples.
+
+    A flight *succeeds* when it completes (no divergence) with all four outputs settled in the
+    scenario's band (eq. 29). This is ``summary.json`` of ``adaptquad montecarlo``.
+
+    Parameters
+    ----------
+    study : Study
+        From :func:`adaptquad.montecarlo`.
+
+    Returns
+    -------
+    dict
+        Plain Python values (JSON-ready):
+
+        - ``"scenario"``, ``"seed"``, ``"n_samples"``, ``"stream"``;
+        - ``"uncertainty"``: quantity -> its distribution, as text
+          (``"uniform(0.7, 1.3)"``);
+        - ``"definitions"``: what success, settling, CVaR95, J and the interval mean here;
+        - ``"gain_sets"``: label -> a dict of ``"gains"`` (name -> value), ``"source"``,
+          ``"successes"`` (int), ``"success_rate"`` (fraction), ``"success_interval95"``
+          (95 % Wilson score interval ``[lo, hi]``), ``"diverged"`` (int),
+          ``"settled_rate"`` (output -> fraction settled) and ``"metrics"``: for each
+          metric of :data:`SUMMARY_METRICS` (settling times [s], RMS and max errors [m, rad],
+          the paper's terms, the tracking terms, ``"j"``), a dict of ``"mean"``,
+          ``"median"``, ``"iqr"``, ``"q25"``, ``"q75"``, ``"p95"``, ``"cvar95"`` (mean of
+          the worst ceil(0.05 n) values), ``"worst"`` and ``"worst_sample"`` (its sample
+          id, to replay with ``simulate(sc, sample=k)``). Larger is worse for every metric.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> study = aq.montecarlo(aq.load_scenario("sim3-uncertain"), 8, record=0)
+    >>> summary = aq.summarise(study)
+    >>> summary["n_samples"], list(summary["gain_sets"])
+    (8, ['scenario'])
+    >>> entry = summary["gain_sets"]["scenario"]
+    >>> entry["successes"], entry["diverged"], entry["success_rate"]
+    (1, 0, 0.125)
+    >>> [round(x, 3) for x in entry["success_interval95"]]
+    [0.022, 0.471]
+    >>> sorted(entry["metrics"]["j"])
+    ['cvar95', 'iqr', 'mean', 'median', 'p95', 'q25', 'q75', 'worst', 'worst_sample']
+    """
     out: dict[str, Any] = {
         "scenario": study.scenario.name, "seed": study.seed, "n_samples": study.n_samples,
         "stream": study.stream,

@@ -50,7 +50,68 @@ def check_positive(field: str, value: object) -> float:
 
 @dataclass(frozen=True)
 class Vehicle:
-    """Quadrotor parameters of the model of eq. 6 and the allocation of eq. 5 (SI units)."""
+    """Quadrotor parameters of the model of eq. 6 and the allocation of eq. 5 (SI units).
+
+    Frozen and validated on construction (a value that is not allowed is a
+    :class:`~adaptquad.ConfigError` naming ``vehicle.<field>``); derived values are computed,
+    never stored. The defaults are the paper's Table 1 (Bouabdallah and Siegwart, 2006),
+    which :func:`adaptquad.load_vehicle` also reads from the package's ``table1.toml``.
+
+    Parameters
+    ----------
+    m, Ixx, Iyy, Izz, Jr, L, b, d, g, w_min, w_max : float, optional
+        See Attributes (each a finite number; ``m``, the inertias, ``L``, ``b``, ``d`` and
+        ``g`` > 0, ``Jr`` >= 0, 0 <= ``w_min`` < ``w_max``).
+    name : str, default "paper-table1"
+        A label (written into results).
+
+    Attributes
+    ----------
+    m : float
+        Mass [kg] (0.650).
+    Ixx, Iyy, Izz : float
+        Moments of inertia about the body axes [kg m^2] (7.5e-3, 7.5e-3, 1.3e-2).
+    Jr : float
+        Rotor inertia [kg m^2] (6e-5), of the gyroscopic term Jr Omega_r.
+    L : float
+        Arm length, centre to rotor axis [m] (0.23).
+    b : float
+        Thrust coefficient [N s^2]: a rotor at w rad/s gives thrust b w^2 (3.13e-5).
+    d : float
+        Drag (yaw torque) coefficient [N m s^2]: torque d w^2 (7.5e-7).
+    g : float
+        Gravity [m/s^2] (9.8).
+    w_min, w_max : float
+        Rotor-speed limits [rad/s] (0 and 279), applied when ``rotors.limits`` is on.
+    name : str
+        The vehicle's label.
+    hover_speed : float
+        Rotor speed at which four equal rotors carry the weight, sqrt(m g / (4 b)) [rad/s]
+        (read-only property).
+    max_thrust : float
+        Total thrust with every rotor at ``w_max``, 4 b w_max^2 [N] (read-only property).
+
+    See Also
+    --------
+    adaptquad.load_vehicle : Read a vehicle file.
+    adaptquad.Scenario : Its ``vehicle`` attribute holds one.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> v = aq.Vehicle()
+    >>> v.m, v.w_max
+    (0.65, 279.0)
+    >>> round(v.hover_speed, 2), round(v.max_thrust, 3), v.can_hover()
+    (225.56, 9.746, True)
+    >>> heavy = v.scaled([1.2, 1.0, 1.0, 1.0])  # 20 % heavier, same inertias
+    >>> round(heavy.m, 3), heavy.Ixx
+    (0.78, 0.0075)
+    >>> aq.Vehicle(m=-1.0)
+    Traceback (most recent call last):
+    ...
+    adaptquad.errors.ConfigError: vehicle.m = -1.0: must be > 0
+    """
 
     m: float = 0.650
     Ixx: float = 7.5e-3
@@ -84,7 +145,7 @@ class Vehicle:
     # Derived values ---------------------------------------------------------------------------
     @property
     def hover_speed(self) -> float:
-        """Rotor speed [rad/s] at which four equal rotors carry the weight: sqrt(m g / 4 b)."""
+        """Rotor speed [rad/s] at which four equal rotors carry the weight: sqrt(m g / (4 b))."""
         return math.sqrt(self.m * self.g / (4.0 * self.b))
 
     @property
@@ -93,18 +154,41 @@ class Vehicle:
         return 4.0 * self.b * self.w_max**2
 
     def can_hover(self) -> bool:
-        """True when the hover speed lies within [w_min, w_max]."""
+        """Whether the vehicle can hover within its rotor limits.
+
+        Returns
+        -------
+        bool
+            True when :attr:`hover_speed` lies within [``w_min``, ``w_max``].
+        """
         return self.w_min <= self.hover_speed <= self.w_max
 
     def scaled(self, factors) -> Vehicle:
-        """Vehicle with m, Ixx, Iyy, Izz multiplied by four factors (a scalar applies to all)."""
+        """A copy with the mass and the inertias scaled.
+
+        Parameters
+        ----------
+        factors : float or sequence of 4 floats
+            Factors on m, Ixx, Iyy, Izz (one number scales all four).
+
+        Returns
+        -------
+        Vehicle
+            The scaled vehicle (rotor constants, ``g`` and limits unchanged).
+        """
         scalar = isinstance(factors, int | float)
         f = [float(factors)] * 4 if scalar else [float(x) for x in factors]
         return replace(self, m=self.m * f[0], Ixx=self.Ixx * f[1], Iyy=self.Iyy * f[2],
                        Izz=self.Izz * f[3])
 
     def to_dict(self) -> dict:
-        """Plain dict of the values (name included)."""
+        """The values as a plain dict.
+
+        Returns
+        -------
+        dict
+            Field name -> value, ``name`` included (the vehicle table of a scenario file).
+        """
         return asdict(self)
 
 
@@ -146,7 +230,50 @@ def vehicle_from_mapping(data: dict, where: str = "vehicle") -> Vehicle:
 
 
 def load_vehicle(path: str | Path | None = None) -> Vehicle:
-    """Load a vehicle TOML file; ``None`` loads the paper's Table 1 shipped with the package."""
+    """Load a vehicle file, or the paper's Table 1 shipped with the package.
+
+    A vehicle file is TOML with one entry per parameter (``m``, ``Ixx``, ``Iyy``, ``Izz``,
+    ``Jr``, ``L``, ``b``, ``d``, ``g``, ``w_min``, ``w_max``; the ones left out keep Table 1's
+    values), each a number in SI units or a table ``{value, unit, source}`` whose ``unit``, if
+    given, must be the parameter's (``"kg"``, ``"kg m^2"``, ``"N s^2"``, ...); optional
+    ``name`` and ``description``. Unknown keys are errors.
+
+    Parameters
+    ----------
+    path : str or path, optional
+        The vehicle file; ``None`` (the default) loads Table 1 (``data/table1.toml``).
+
+    Returns
+    -------
+    Vehicle
+        Frozen and validated.
+
+    Raises
+    ------
+    ConfigError
+        A missing or unreadable file, an unknown key, a wrong unit, or a value out of range
+        (the message names the field, e.g. ``vehicle.m``).
+
+    See Also
+    --------
+    adaptquad.Vehicle : The parameters and their units.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> v = aq.load_vehicle()
+    >>> v.name, v.m, v.b
+    ('paper-table1', 0.65, 3.13e-05)
+    >>> import pathlib, tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     f = pathlib.Path(tmp) / "heavy.toml"
+    ...     with open(f, "w") as fh:
+    ...         print('name = "heavy"', file=fh)
+    ...         print('m = { value = 0.9, unit = "kg" }', file=fh)
+    ...     heavy = aq.load_vehicle(f)
+    >>> heavy.name, heavy.m, heavy.Ixx
+    ('heavy', 0.9, 0.0075)
+    """
     from .fileio import decode_text, parse_toml, read_toml
 
     if path is None:

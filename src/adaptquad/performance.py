@@ -170,12 +170,70 @@ def _rms(x) -> float:
 
 @np.errstate(all="ignore")  # non-finite values are written as null
 def flight_metrics(result, windows: dict[str, tuple[float, float]] | None = None) -> dict:
-    """JSON-serialisable metrics of one recorded flight (angles in rad, SI units).
+    """The metrics of one recorded flight, as a JSON-ready dict (SI units, angles in rad).
 
-    Cost terms, rotor integrals, whole-flight error statistics and final estimates come from
-    the kernel's online sums (summary row); ``windows`` (name -> (t0, t1), samples with
-    t0 <= t < t1) and the observer error from the recorded trajectory. Non-finite numbers are
-    written as null.
+    The cost terms (eqs. 26-31), the rotor integrals, the whole-flight error statistics and the
+    final estimates come from the kernel's online sums (the flight's summary row, exact
+    whatever ``simulation.record_every``); the ``windows`` statistics and the observer's error
+    from the recorded trajectory. This is ``metrics.json`` of ``adaptquad simulate``.
+
+    Parameters
+    ----------
+    result : SimResult
+        A flight from :func:`adaptquad.simulate`.
+    windows : dict of str to (float, float), optional
+        Time windows ``name -> (t0, t1)`` [s] over which each output's error is also
+        summarised (the recorded samples with t0 <= t < t1).
+
+    Returns
+    -------
+    dict
+        Plain Python values only (non-finite numbers as None, so ``json.dumps`` writes null):
+
+        - ``"scenario"``, ``"status"`` (``"ok"``, ``"diverged"``, ``"stopped"``),
+          ``"status_message"``; ``"duration_s"`` (when the flight ended [s]),
+          ``"planned_duration_s"`` [s], ``"control_period_s"`` [s];
+        - ``"outputs"``: per output ``"z"``, ``"phi"``, ``"theta"``, ``"psi"``: a dict of
+          ``"settling_time_s"`` (eq. 29; the flight's duration if never settled),
+          ``"rms_error"``, ``"max_abs_error"`` and ``"final_error"`` of e = q - q_d [m or
+          rad], and ``"windows"``: per window ``"t0_s"``, ``"t1_s"``, ``"n_samples"``,
+          ``"rms_error"``, ``"max_abs_error"``;
+        - ``"rotors"``: ``"max_commanded_rad_s"``, ``"min_commanded_rad_s"``,
+          ``"w_min_rad_s"``, ``"w_max_rad_s"``, ``"limits_applied"`` (bool),
+          ``"time_limits_active_s"`` (time with a command outside the limits [s]), and lists of
+          4 per rotor: ``"ivcl"`` (eqs. 26-28 [rad]), ``"integral_w2"`` (LRC, eq. 30
+          [rad^2/s]), ``"integral_w"`` [rad];
+        - ``"cost"``: the paper's terms ``"sivcl"``, ``"sst"``, ``"slrs"``, their sum
+          ``"total"`` (eq. 31) and the kernel's ``"j"`` (with the divergence penalty),
+          ``"weights"`` (``"a"``, ``"b"``, ``"c"``, 4 each) and ``"norms"`` (3);
+        - ``"index"``: the scenario's index, ``"form"`` (``cost.form``) and ``"j"``, and the
+          ``"tracking_terms"`` of the tracking form (``"track"``, ``"settle"``,
+          ``"limits"``, ``"energy"``, ``"penalty"``; dimensionless);
+        - ``"estimates_final"`` and ``"true_params_final"``: ``{"m", "Ixx", "Iyy", "Izz"}``
+          at the end [kg, kg m^2] (a baseline's estimates are its nominal model);
+        - ``"observer"``: None with the observer off, else the RMS and final error of
+          d - d_hat per channel (lists of 4 [m/s^2, rad/s^2]), ``"model"`` and
+          ``"structure"``;
+        - ``"settling"``: the band's ``"mode"`` and its ``"tolerances"`` (4, [m, rad]).
+
+    See Also
+    --------
+    adaptquad.performance.index_terms : The index recomputed from the record.
+
+    Examples
+    --------
+    >>> import json
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> m = aq.flight_metrics(aq.simulate(sc), windows={"late": (0.5, 1.0)})
+    >>> m["status"], m["index"]["form"], m["settling"]["tolerances"]
+    ('ok', 'paper', [0.01, 0.01, 0.01, 0.01])
+    >>> z = m["outputs"]["z"]
+    >>> round(z["rms_error"], 3), z["windows"]["late"]["n_samples"]
+    (0.745, 500)
+    >>> m["index"]["j"] == m["cost"]["j"]  # sim3 uses the paper's J
+    True
+    >>> text = json.dumps(m)  # plain values only
     """
     sc = result.scenario
     S = result.summary.raw[0]

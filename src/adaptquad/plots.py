@@ -58,7 +58,40 @@ def _title(fig: Figure, result, what: str) -> None:
 
 
 def plot_tracking(result, fig: Figure | None = None) -> Figure:
-    """Fig. 2/8: z, phi, theta, psi with their references (angles in degrees)."""
+    """The outputs z, phi, theta, psi of a flight against their references (Figs. 2 and 8).
+
+    Four panels over time, z [m] and the angles [deg], each with its reference q_d dashed;
+    with sensor effects on (``plant.sensor_*``), what the controller measured too. The title
+    names the scenario and, for a flight that did not complete, its status.
+
+    Parameters
+    ----------
+    result : SimResult
+        A recorded flight (:func:`adaptquad.simulate`).
+    fig : matplotlib.figure.Figure, optional
+        Draw into this figure (it is cleared); default a new 10 x 7 in figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown: save it with :func:`save_figure`).
+
+    See Also
+    --------
+    adaptquad.SimResult.outputs, adaptquad.SimResult.reference : The data drawn.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> result = aq.simulate(aq.load_scenario("sim3", {"simulation.duration_s": 1.0}))
+    >>> fig = aq.plots.plot_tracking(result)
+    >>> [ax.get_ylabel() for ax in fig.axes][:1], len(fig.axes)
+    (['z [m]'], 4)
+    >>> fig.get_suptitle()
+    'Tracking - sim3'
+    >>> aq.plots.plot_tracking(result, fig=fig) is fig  # redraw into the same figure
+    True
+    """
     fig, axes = _grid(fig, 2, 2)
     q = result.outputs * _OUT_SCALE
     qd = result.reference * _OUT_SCALE
@@ -92,10 +125,45 @@ def plot_outputs_overlay(runs, fig: Figure | None = None) -> Figure:
 
 
 def plot_estimates(result, *more_results, labels=None, fig: Figure | None = None) -> Figure:
-    """Fig. 3: estimates a_hat = [m, Ixx, Iyy, Izz] against the true values over time.
+    """The parameter estimates a_hat = [m, Ixx, Iyy, Izz] against the true values (Fig. 3).
 
-    Several results are overlaid (e.g. scalar against diagonal Gamma1); ``labels`` names them.
-    The true parameters are those of the first result.
+    Four panels over time (m [kg], inertias [kg m^2]): the estimates of the adaptive law
+    (eq. 23) of each result, overlaid, and the true parameters of the first result dashed.
+    A baseline controller's "estimates" are its constant nominal model.
+
+    Parameters
+    ----------
+    result : SimResult
+        A recorded flight; its true parameters are drawn.
+    *more_results : SimResult
+        More flights overlaid (e.g. scalar against diagonal Gamma1, as in Fig. 3).
+    labels : sequence of str, optional
+        One legend label per result; default ``"estimate"``, or ``"estimate (<scenario
+        name>)"`` for several.
+    fig : matplotlib.figure.Figure, optional
+        Draw into this figure (it is cleared); default a new one.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Raises
+    ------
+    ValueError
+        ``labels`` of another length than the results.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> scalar = aq.simulate(sc)
+    >>> diagonal = aq.simulate(sc.replace(**{"gains.gamma1": [0.3193, 1000, 1000, 1000]}))
+    >>> fig = aq.plots.plot_estimates(scalar, diagonal, labels=["scalar", "diagonal"])
+    >>> len(fig.axes), fig.axes[0].get_ylabel()
+    (4, 'm [kg]')
+    >>> [line.get_label() for line in fig.axes[0].get_lines()]
+    ['true', 'scalar', 'diagonal']
     """
     results = (result, *more_results)
     if labels is None:
@@ -115,7 +183,34 @@ def plot_estimates(result, *more_results, labels=None, fig: Figure | None = None
 
 
 def plot_disturbance(result, fig: Figure | None = None) -> Figure:
-    """Fig. 4: each disturbance d_i (accelerations, errata 9) with the observer's estimate."""
+    """Each disturbance d_i with the observer's estimate d_hat_i over time (Fig. 4).
+
+    Four panels, d_1 [m/s^2] on z and d_2, d_3, d_4 [rad/s^2] on the angles (the
+    disturbance of eq. 43 acts as accelerations, errata 9), with the estimate of the observer
+    of eqs. 45-49 dashed (0 with the observer off).
+
+    Parameters
+    ----------
+    result : SimResult
+        A recorded flight.
+    fig : matplotlib.figure.Figure, optional
+        Draw into this figure (it is cleared); default a new one.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> result = aq.simulate(aq.load_scenario("sim3", {"simulation.duration_s": 1.0}))
+    >>> result.scenario.observer.enabled
+    True
+    >>> fig = aq.plots.plot_disturbance(result)
+    >>> len(fig.axes), len(fig.axes[0].get_lines())  # d and d_hat in each panel
+    (4, 2)
+    """
     fig, axes = _grid(fig, 2, 2)
     for i, ax in enumerate(axes):
         ax.plot(result.t, result.disturbance[:, i], "k", lw=1.2, label="d")
@@ -129,7 +224,37 @@ def plot_disturbance(result, fig: Figure | None = None) -> Figure:
 
 def plot_hover_comparison(result_on, result_off, fig: Figure | None = None,
                           labels=("observer on", "observer off")) -> Figure:
-    """Fig. 5: the outputs with and without the disturbance observer."""
+    """The outputs of two flights, with and without the disturbance observer (Fig. 5).
+
+    Four panels over time, z [m] and the angles [deg]: both flights' outputs and the
+    reference (of ``result_on``), dotted.
+
+    Parameters
+    ----------
+    result_on : SimResult
+        The flight with the observer (drawn in blue, first label).
+    result_off : SimResult
+        The flight without it (red, second label).
+    fig : matplotlib.figure.Figure, optional
+        Draw into this figure (it is cleared); default a new one.
+    labels : (str, str), default ("observer on", "observer off")
+        Legend labels of the two flights (any two flights can be compared).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim2", {"simulation.duration_s": 1.0})
+    >>> on = aq.simulate(sc)
+    >>> off = aq.simulate(sc.replace(**{"observer.enabled": False}))
+    >>> fig = aq.plots.plot_hover_comparison(on, off)
+    >>> [line.get_label() for line in fig.axes[0].get_lines()]
+    ['reference', 'observer off', 'observer on']
+    """
     fig, axes = _grid(fig, 2, 2)
     for i, ax in enumerate(axes):
         ax.plot(result_on.t, result_on.reference[:, i] * _OUT_SCALE[i], "k:", lw=1.0,
@@ -146,7 +271,41 @@ def plot_hover_comparison(result_on, result_off, fig: Figure | None = None,
 
 def plot_xy(result_on, result_off=None, ax=None, fig: Figure | None = None,
             labels=("observer on", "observer off")) -> Figure:
-    """Fig. 6: horizontal drift, y against x (the x-y dynamics are not controlled)."""
+    """The horizontal drift of one or two flights, y against x (Fig. 6).
+
+    One panel, x [m] against y [m], with the start (square) and each flight's end (dot):
+    the paper's controllers do not control x and y, so a tilted hover drifts.
+
+    Parameters
+    ----------
+    result_on : SimResult
+        A recorded flight (first label).
+    result_off : SimResult, optional
+        A second flight drawn beside it (second label).
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes (of an existing figure); default a new figure.
+    fig : matplotlib.figure.Figure, optional
+        Without ``ax``: draw into this figure (it is cleared).
+    labels : (str, str), default ("observer on", "observer off")
+        Legend labels of the two flights.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (that of ``ax`` when given).
+
+    Examples
+    --------
+    >>> from matplotlib.figure import Figure
+    >>> import adaptquad as aq
+    >>> result = aq.simulate(aq.load_scenario("sim3", {"simulation.duration_s": 1.0}))
+    >>> fig = aq.plots.plot_xy(result, labels=("sim3", ""))
+    >>> fig.axes[0].get_xlabel(), fig.axes[0].get_ylabel()
+    ('x [m]', 'y [m]')
+    >>> panel = Figure().add_subplot(1, 2, 2)  # one panel of a larger figure
+    >>> aq.plots.plot_xy(result, ax=panel) is panel.figure
+    True
+    """
     fig, ax = _single(ax, fig)
     ax.plot(result_on.states[:, 0], result_on.states[:, 1], "C0", lw=1.2, label=labels[0])
     ax.plot(result_on.states[-1, 0], result_on.states[-1, 1], "C0o")
@@ -192,7 +351,32 @@ def plot_path3d(result, fig: Figure | None = None) -> Figure:
 
 
 def plot_rotors(result, fig: Figure | None = None) -> Figure:
-    """Fig. 9: commanded and applied rotor speeds with the limits [w_min, w_max] as lines."""
+    """The commanded and applied rotor speeds with their limits (Fig. 9).
+
+    Four panels, one per rotor, over time [rad/s]: the commanded speed (which may leave the
+    limits, eqs. 26-28), the applied one, and ``vehicle.w_min``, ``vehicle.w_max`` as
+    dotted lines; the title says whether the limits were applied (``rotors.limits``).
+
+    Parameters
+    ----------
+    result : SimResult
+        A recorded flight.
+    fig : matplotlib.figure.Figure, optional
+        Draw into this figure (it is cleared); default a new one.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> result = aq.simulate(aq.load_scenario("sim3", {"simulation.duration_s": 1.0}))
+    >>> fig = aq.plots.plot_rotors(result)
+    >>> len(fig.axes), fig.get_suptitle()
+    (4, 'Rotor speeds (limits applied) - sim3')
+    """
     fig, axes = _grid(fig, 2, 2)
     v = result.scenario.vehicle
     for i, ax in enumerate(axes):
@@ -208,7 +392,33 @@ def plot_rotors(result, fig: Figure | None = None) -> Figure:
 
 
 def plot_lyapunov(result, ax=None, fig: Figure | None = None) -> Figure:
-    """V of eq. 13 (with D = 0) over time, logarithmic scale."""
+    """The Lyapunov function V of eq. 13 (with D = 0) over time, on a log scale.
+
+    V = 1/2 s' H s + 1/2 a~' Gamma1^-1 a~ (mixed units); only its positive values are drawn,
+    and it is NaN (nothing drawn) for the controllers other than the adaptive one.
+
+    Parameters
+    ----------
+    result : SimResult
+        A recorded flight.
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes; default a new figure.
+    fig : matplotlib.figure.Figure, optional
+        Without ``ax``: draw into this figure (it is cleared).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> result = aq.simulate(aq.load_scenario("sim3", {"simulation.duration_s": 1.0}))
+    >>> fig = aq.plots.plot_lyapunov(result)
+    >>> fig.axes[0].get_yscale()
+    'log'
+    """
     fig, ax = _single(ax, fig)
     V = np.asarray(result.lyapunov, dtype=float)
     pos = V > 0
@@ -223,11 +433,47 @@ def plot_lyapunov(result, ax=None, fig: Figure | None = None) -> Figure:
 
 def plot_pso_history(*histories, labels=None, particles: int | None = None, ax=None,
                      fig: Figure | None = None) -> Figure:
-    """Fig. 7 (left): best cost against function evaluations, one line per history.
+    """The PSO's best cost against function evaluations, one line per run (Fig. 7, left).
 
-    Each history is an array (iters+1,) of the best cost after the initial swarm and after each
-    iteration. With ``particles`` (swarm size) the x axis is the number of function evaluations
-    (particles * (k + 1)); otherwise the iteration k.
+    Steps of the best cost J found so far (eqs. 32-39), on a log scale when every value is
+    positive.
+
+    Parameters
+    ----------
+    *histories : array_like, shape (iterations + 1,)
+        The best cost after the initial swarm and after each iteration, one array per run:
+        e.g. ``result["subregions"][k]["history"]`` of a paper tuning's result
+        (:func:`adaptquad.tune`).
+    labels : sequence of str, optional
+        One legend label per history; default ``"run 1"``, ``"run 2"``, ...
+    particles : int, optional
+        Swarm size: the x axis is then the number of function evaluations,
+        particles x (k + 1); otherwise the iteration k.
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes; default a new figure.
+    fig : matplotlib.figure.Figure, optional
+        Without ``ax``: draw into this figure (it is cleared).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Raises
+    ------
+    ValueError
+        ``labels`` of another length than the histories.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> fig = aq.plots.plot_pso_history([9.0, 4.0, 4.0, 2.5], [8.0, 6.0, 3.0, 3.0],
+    ...                                 labels=["subregion 0", "subregion 1"], particles=8)
+    >>> ax = fig.axes[0]
+    >>> ax.get_xlabel(), ax.get_yscale()
+    ('function evaluations', 'log')
+    >>> ax.get_lines()[0].get_xdata().tolist()  # 8 particles x (k + 1)
+    [8, 16, 24, 32]
     """
     fig, ax = _single(ax, fig, figsize=(7.0, 4.5))
     if labels is None:
@@ -255,9 +501,37 @@ def plot_pso_history(*histories, labels=None, particles: int | None = None, ax=N
 
 
 def plot_particles(history_positions, names, fig: Figure | None = None) -> Figure:
-    """Fig. 7 (right): every particle's position over the iterations, one panel per gain.
+    """Every particle's position over the PSO's iterations, one panel per gain (Fig. 7, right).
 
-    ``history_positions`` (iters+1, n_particles, dim); ``names`` the dim gain names.
+    Parameters
+    ----------
+    history_positions : array_like, shape (iterations + 1, n_particles, dim)
+        The swarm's positions after the initial swarm and after each iteration (a tuning's
+        per-subregion history file holds them).
+    names : sequence of str
+        The ``dim`` gain names (panel labels).
+    fig : matplotlib.figure.Figure, optional
+        Draw into this figure (it is cleared); default a new one, 2.4 in tall per gain.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Raises
+    ------
+    ValueError
+        ``history_positions`` not 3-D, or not as many names as dimensions.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> rng = np.random.default_rng(0)
+    >>> positions = rng.uniform(0.0, 500.0, size=(11, 8, 3))  # 10 iterations, 8 particles
+    >>> fig = aq.plots.plot_particles(positions, ["lambda", "gamma1", "k_d"])
+    >>> len(fig.axes), fig.get_suptitle()
+    (3, 'Particle positions (8 particles)')
     """
     pos = np.asarray(history_positions, dtype=float)
     if pos.ndim != 3:
@@ -292,8 +566,46 @@ def _wide(values) -> bool:
 
 
 def plot_ecdf(study, metrics=_ECDF_METRICS, fig: Figure | None = None) -> Figure:
-    """ECDF of key metrics of a Monte-Carlo study, one curve per gain set (log x where the
-    values span more than two decades)."""
+    """The empirical CDFs of key metrics of a Monte-Carlo study, one curve per gain set.
+
+    Four panels, each the fraction of flights (y) with a metric at most x, a logarithmic x
+    axis where the values span more than two decades. The default metrics: the study's
+    ``"j"`` (the scenario's index, ``cost.form``), the settling time of z [s], the largest
+    abs(e_phi) [deg] and the RMS error of z [m]. This is ``ecdf.png`` of
+    ``adaptquad montecarlo``.
+
+    Parameters
+    ----------
+    study : Study
+        From :func:`adaptquad.montecarlo`.
+    metrics : sequence of (str, str, float), optional
+        Up to four ``(key, axis label, scale)``: a metric of ``study.tables[label]``, its
+        axis label, and the factor it is multiplied by (``180 / pi`` shows radians in
+        degrees).
+    fig : matplotlib.figure.Figure, optional
+        Draw into this figure (it is cleared); default a new one.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    See Also
+    --------
+    adaptquad.summarise : The same metrics' statistics.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> study = aq.montecarlo(aq.load_scenario("sim3-uncertain"), 16,
+    ...                       gains={"slow": {"lambda": 0.4}}, record=4)
+    >>> fig = aq.plots.plot_ecdf(study)
+    >>> len(fig.axes), fig.axes[1].get_xlabel()
+    (4, 'z settling time [s]')
+    >>> [line.get_label() for line in fig.axes[0].get_lines()]
+    ['scenario', 'slow']
+    >>> fig = aq.plots.plot_ecdf(study, metrics=[("rms_psi", "RMS e_psi [deg]", 57.3)])
+    """
     fig, axes = _grid(fig, 2, 2, figsize=(10.0, 7.0))
     n = study.n_samples
     for ax, (key, label, scale) in zip(axes, metrics, strict=False):
@@ -312,8 +624,36 @@ def plot_ecdf(study, metrics=_ECDF_METRICS, fig: Figure | None = None) -> Figure
 
 
 def plot_envelopes(study, fig: Figure | None = None) -> Figure | None:
-    """Median and 5-95 % band over the recorded samples of z and the angles, per gain set,
-    with the reference (of sample 0); None when nothing was recorded."""
+    """The time envelopes of a study's recorded flights: median and 5-95 % band, per gain set.
+
+    Four panels over time, z [m] and the angles [deg]: for each gain set the median and
+    the 5-95 % percentile band over its recorded samples (the first ``record`` samples of
+    :func:`adaptquad.montecarlo`), and the reference of sample 0 dashed. This is
+    ``envelopes.png`` of ``adaptquad montecarlo``.
+
+    Parameters
+    ----------
+    study : Study
+        From :func:`adaptquad.montecarlo` with ``record`` > 0.
+    fig : matplotlib.figure.Figure, optional
+        Draw into this figure (it is cleared); default a new one.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure; None when the study recorded no flights (``record = 0``).
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> study = aq.montecarlo(aq.load_scenario("sim3-uncertain"), 16,
+    ...                       gains={"slow": {"lambda": 0.4}}, record=4)
+    >>> fig = aq.plots.plot_envelopes(study)
+    >>> fig.get_suptitle()
+    'Envelopes of the first 4 samples - sim3-uncertain'
+    >>> aq.plots.plot_envelopes(aq.montecarlo(study.scenario, 8, record=0)) is None
+    True
+    """
     if not study.envelopes:
         return None
     fig, axes = _grid(fig, 2, 2)
@@ -341,8 +681,38 @@ def plot_envelopes(study, fig: Figure | None = None) -> Figure | None:
 
 
 def plot_sensitivity(study, metric: str = "j", fig: Figure | None = None) -> Figure | None:
-    """``metric`` against the drawn quantity of largest |Spearman rho| (first gain set), one
-    scatter per gain set; None when nothing is drawn."""
+    """A metric against the drawn quantity it depends on most, one scatter per gain set.
+
+    The quantity is the one of largest absolute Spearman rank correlation with ``metric``
+    over the first gain set's flights; the title gives it and the next three. A
+    logarithmic y axis where the values span more than two decades. This is
+    ``sensitivity.png`` of ``adaptquad montecarlo``.
+
+    Parameters
+    ----------
+    study : Study
+        From :func:`adaptquad.montecarlo`.
+    metric : str, default "j"
+        A metric of ``study.tables[label]`` (``"j"``, ``"settling_z_s"``, ``"rms_phi"``,
+        ...).
+    fig : matplotlib.figure.Figure, optional
+        Draw into this figure (it is cleared); default a new one.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure; None when no drawn quantity (or the metric) varies over the samples.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> study = aq.montecarlo(aq.load_scenario("sim3-uncertain"), 16,
+    ...                       gains={"slow": {"lambda": 0.4}}, record=4)
+    >>> fig = aq.plots.plot_sensitivity(study, "settling_z_s")
+    >>> ax = fig.axes[0]
+    >>> ax.get_ylabel(), ax.get_title().startswith("most influential: ")
+    ('settling_z_s', True)
+    """
     from .montecarlo import rank_correlations
 
     first = study.gain_sets[0].label
@@ -374,8 +744,40 @@ def plot_sensitivity(study, metric: str = "j", fig: Figure | None = None) -> Fig
 
 def plot_tuning_history(histories: dict, title: str = "", ax=None,
                         fig: Figure | None = None) -> Figure:
-    """Best-so-far training score against flights, one line per run: ``histories`` maps a
-    label to a robust tuning result's ``history`` (``flights``, ``best_cost``)."""
+    """A robust tuning's best-so-far training score against flights, one line per run.
+
+    Steps of the best mean J found so far against the number of flights flown, on a log
+    scale.
+
+    Parameters
+    ----------
+    histories : dict of str to dict
+        Label -> a robust tuning result's ``"history"`` (:func:`adaptquad.tune`), a dict of
+        ``"flights"`` (cumulative flights) and ``"best_cost"`` (the best training score so
+        far), two lists of the same length; an empty one is skipped.
+    title : str, optional
+        Figure title; default ``"Best-so-far against flights"``.
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes; default a new figure.
+    fig : matplotlib.figure.Figure, optional
+        Without ``ax``: draw into this figure (it is cleared).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> runs = {"de": {"flights": [16, 32, 48], "best_cost": [2.0, 1.1, 0.9]},
+    ...         "cmaes": {"flights": [16, 32, 48], "best_cost": [1.5, 1.4, 0.7]}}
+    >>> fig = aq.plots.plot_tuning_history(runs, title="sim3-uncertain")
+    >>> [line.get_label() for line in fig.axes[0].get_lines()]
+    ['de', 'cmaes']
+    >>> fig.get_suptitle()
+    'sim3-uncertain'
+    """
     fig, ax = _single(ax, fig, figsize=(7.0, 4.5))
     for label, h in histories.items():
         if h["flights"]:
@@ -390,7 +792,31 @@ def plot_tuning_history(histories: dict, title: str = "", ax=None,
 
 
 def save_figure(fig: Figure, path) -> Path:
-    """Write a figure as PNG (dpi 120), creating parent directories; returns the path."""
+    """Write a figure to a PNG file, creating the parent folders.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        A figure of this module (or any matplotlib figure).
+    path : str or path
+        The file to write; it is PNG at 120 dpi whatever its suffix.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``, as a :class:`~pathlib.Path`.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import adaptquad as aq
+    >>> result = aq.simulate(aq.load_scenario("sim3", {"simulation.duration_s": 1.0}))
+    >>> fig = aq.plots.plot_tracking(result)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = aq.plots.save_figure(fig, pathlib.Path(tmp) / "figures" / "tracking.png")
+    ...     print(path.name, path.is_file(), path.read_bytes()[1:4])
+    tracking.png True b'PNG'
+    """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(p, dpi=120, format="png")

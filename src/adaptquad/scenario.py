@@ -1131,7 +1131,137 @@ class Variant:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A complete flight description. See ``docs/scenario-schema.md``."""
+    """A complete, validated flight description: vehicle, controller and gains, reference,
+    disturbance, observer, initial state, uncertainty, cost and tuning settings.
+
+    A scenario is a tree of frozen dataclasses, one attribute per section of a scenario file
+    (the schema, with units, defaults and allowed ranges, is ``docs/scenario-schema.md``).
+    It is immutable: assigning to a field raises :class:`dataclasses.FrozenInstanceError`, and
+    :meth:`replace` gives a modified copy. Every value is checked when the scenario is built,
+    within each section and across sections (the initial roll and pitch must lie within
+    ``limits.max_angle_deg``, the vehicle must hover within its rotor limits, ...); a value
+    that is not allowed is a :class:`~adaptquad.ConfigError` naming the field.
+
+    Build one with :func:`adaptquad.load_scenario` (a built-in scenario or a TOML file);
+    ``Scenario()`` with keyword arguments of the attributes' names builds one directly
+    (the defaults: the paper's Table 1 vehicle climbing from rest at the origin to hold
+    z = 1 m).
+    Units are SI, with two exceptions that follow the file format: fields whose names end in
+    ``_deg`` are in degrees, and so are the angles of ``reference.offset`` and
+    ``reference.amplitude``. The kernel and every result use radians.
+
+    Parameters
+    ----------
+    name, description, vehicle, simulation, initial, reference, trajectory : optional
+        The attributes of the same names, as keyword arguments; a section left out keeps
+        its defaults.
+    outer, gains, estimates, plant, rotors, disturbance, observer, adaptation : optional
+        As above.
+    controller, pid, lqr, smc, openloop, cost, limits, tuning, uncertainty, variants : optional
+        As above.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name, usable as one folder name (it names output folders).
+    description : str
+        One line saying what the scenario flies.
+    vehicle : Vehicle
+        Mass, inertias, rotor constants and rotor-speed limits (the paper's Table 1 by
+        default).
+    simulation : adaptquad.scenario.Simulation
+        ``duration_s`` [s], integration step ``dt_s`` [s] (RK4), ``control_period_s`` [s] (a
+        whole multiple of ``dt_s``; the command is held over each period) and
+        ``record_every`` (record every n-th control sample).
+    initial : adaptquad.scenario.Initial
+        Initial state: ``position_m`` [m], ``attitude_deg`` (roll, pitch, yaw) [deg],
+        ``velocity_m_s`` [m/s], Euler rates ``rates_deg_s`` [deg/s]; ``initial.state()`` is
+        the 12-state vector in SI units (rad).
+    reference : adaptquad.scenario.Reference
+        Desired outputs q_d(t) = offset + amplitude sin(omega t + phase) for z [m] and phi,
+        theta, psi [deg], with ``omega_rad_s`` [rad/s] and ``phase_rad`` [rad], four values
+        each.
+    trajectory : adaptquad.scenario.Trajectory
+        A 3-D position trajectory (``kind`` = ``"circle"``, ``"figure8"`` or
+        ``"waypoints"``) flown by the outer loop; ``"none"`` (the default) keeps
+        ``reference``.
+    outer : adaptquad.scenario.Outer
+        The outer position loop of a trajectory: ``kp`` [1/s^2], ``kv`` [1/s], ``ki``
+        [1/s^3], command-filter bandwidth ``filter_rad_s`` [rad/s], ``max_tilt_deg`` [deg].
+    gains : adaptquad.scenario.Gains
+        The adaptive controller's diagonal gains, four each (outputs z, phi, theta, psi):
+        ``lambda_`` (Lambda [1/s], ``lambda`` in files), ``gamma1`` (Gamma1, eq. 23),
+        ``k_d`` (K_D, eq. 21) and ``gamma2`` (Gamma2, eq. 24; 0 disables D_hat).
+    estimates : adaptquad.scenario.Estimates
+        ``factor``: the initial estimates a_hat(0) = factor x a(0), a = [m, Ixx, Iyy, Izz].
+    plant : adaptquad.scenario.Plant
+        ``dynamics`` (``"paper"``: eq. 6; ``"rigid-body"``: Newton-Euler), a schedule of the
+        true parameters over time, and the rigid body's rotor lag, drag, wind, Dryden
+        turbulence and sensor noise, bias and delay (``docs/plant.md``).
+    rotors : adaptquad.scenario.Rotors
+        ``limits``: clip the commanded rotor speeds to [``vehicle.w_min``,
+        ``vehicle.w_max``]; ``priority``: ``"none"`` (the paper) or ``"attitude"``
+        desaturation.
+    disturbance : adaptquad.scenario.Disturbance
+        The exosystem d = C chi, chi_dot = A chi (eq. 43; ``A`` 8x8, ``C`` 4x8, ``chi0``
+        of eq. 44), acting for ``t_on_s`` <= t < ``t_off_s`` when ``enabled``.
+    observer : adaptquad.scenario.Observer
+        The disturbance observer (eqs. 45-49) and composite control (eq. 54): ``enabled``,
+        ``compensate``, ``structure``, ``poles``, ``gains``, ``L``, ``model``,
+        ``gamma_model``.
+    adaptation : adaptquad.scenario.Adaptation
+        ``enabled`` (False holds a_hat and D_hat at their initial values) and the adaptive
+        law's anti-windup (``antiwindup``: ``"none"``, ``"freeze"``, ``"projection"``,
+        ``"both"``).
+    controller : adaptquad.scenario.Controller
+        ``kind``: ``"adaptive"`` (the paper's controller), ``"pid"``, ``"lqr"``, ``"smc"`` or
+        ``"openloop"`` (``docs/controllers.md``).
+    pid, lqr, smc, openloop : adaptquad.scenario.PIDGains, LQRWeights, SMCGains, OpenLoop
+        The baselines' gains (read only when ``controller.kind`` names them).
+    cost : adaptquad.scenario.Cost
+        The index: ``form`` = ``"tracking"`` (the default, well-posed) or ``"paper"`` (J of
+        eqs. 26-31 with weights ``a``, ``b``, ``c``), the settling band (eq. 29) and the
+        divergence penalties.
+    limits : adaptquad.scenario.Limits
+        Divergence limits: ``max_angle_deg``, ``max_speed_m_s``, ``max_rate_rad_s``,
+        ``max_estimate_factor``; a flight beyond them ends with status ``"diverged"``.
+    tuning : adaptquad.scenario.Tuning
+        Settings of :func:`adaptquad.tune` (method, search space, budget, PSO coefficients
+        of eqs. 32-39, seeds).
+    uncertainty : adaptquad.uncertainty.Uncertainty
+        Distributions of the true plant, the initial state and the disturbance flown by
+        :func:`adaptquad.montecarlo` and ``simulate(sc, sample=i)``.
+    variants : tuple of adaptquad.scenario.Variant
+        Named sets of dotted overrides flown beside the base scenario by the command line
+        (sim2's observer on and off).
+    true_params : numpy.ndarray, shape (4,)
+        a(0) = [m, Ixx, Iyy, Izz] of the vehicle [kg, kg m^2] (read-only property).
+    initial_estimates : numpy.ndarray, shape (4,)
+        a_hat(0) = ``estimates.factor`` x a(0) [kg, kg m^2], also the observer's and the
+        baselines' nominal model (read-only property).
+
+    See Also
+    --------
+    adaptquad.load_scenario : Load a built-in scenario or a scenario file.
+    adaptquad.simulate : Fly a scenario.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3")
+    >>> sc.name, sc.controller.kind, sc.simulation.duration_s
+    ('sim3', 'adaptive', 15.0)
+    >>> sc.initial.attitude_deg
+    (10.0, 10.0, 10.0)
+    >>> sc.true_params.tolist()
+    [0.65, 0.0075, 0.0075, 0.013]
+    >>> sc.name = "mine"
+    Traceback (most recent call last):
+    ...
+    dataclasses.FrozenInstanceError: cannot assign to field 'name'
+    >>> sc.replace(name="mine").name
+    'mine'
+    """
 
     name: str = "custom"
     description: str = ""
@@ -1234,8 +1364,27 @@ class Scenario:
                               "enabled (it would never act)")
 
     def controller_gains(self) -> dict:
-        """The gains of the scenario's controller kind: name -> list of 4 (``[gains]`` for
-        "adaptive", else the kind's own section)."""
+        """The tunable gains of the scenario's controller kind, one value per output.
+
+        Returns
+        -------
+        dict of str to list of float
+            Gain name (scenario-file form) -> 4 values for the outputs z, phi, theta, psi:
+            the ``[gains]`` section for ``controller.kind = "adaptive"`` (``lambda``,
+            ``gamma1``, ``k_d``, ``gamma2``), else the kind's own section (pid: ``ko``,
+            ``kp``, ``ki``, ``kd``; lqr: ``q_pos``, ``q_vel``, ``r``; smc: ``lambda``,
+            ``k``, ``eta``, ``phi``).
+
+        Examples
+        --------
+        >>> import adaptquad as aq
+        >>> aq.load_scenario("sim3").controller_gains()["k_d"]
+        [0.5686, 0.5686, 0.5686, 0.5686]
+        >>> pid = aq.load_scenario("sim3", {"controller.kind": "pid",
+        ...                                 "observer.compensate": False})
+        >>> sorted(pid.controller_gains())
+        ['kd', 'ki', 'ko', 'kp']
+        """
         kind = self.controller.kind
         return (self.gains if kind == "adaptive" else getattr(self, kind)).as_dict()
 
@@ -1272,19 +1421,95 @@ class Scenario:
         return self.true_params * np.asarray(self.estimates.factor)
 
     def settling_tolerances(self, x0=None) -> np.ndarray:
-        """The settling band per output (:meth:`Cost.tolerances` of the initial errors), as the
-        kernel receives it, for initial states ``x0`` ((12,) or (n, 12); default the
-        scenario's own)."""
+        """The settling band per output (eq. 29), as the kernel receives it.
+
+        The band of ``cost.settling = "relative"`` is ``cost.band`` x abs(e_i(0)) of the
+        initial errors e(0) = q(0) - q_d(0) (``cost.abs_tol`` where e_i(0) = 0); that of
+        ``"absolute"`` is ``cost.abs_tol`` (errata 17).
+
+        Parameters
+        ----------
+        x0 : array_like, shape (12,) or (n, 12), optional
+            Initial states in SI units (rad), in the 12-state order of
+            :class:`~adaptquad.SimResult`; default the scenario's own, ``initial.state()``.
+
+        Returns
+        -------
+        numpy.ndarray, shape (4,) or (n, 4)
+            Band per output z [m], phi, theta, psi [rad]. In relative mode one row per initial
+            state; in absolute mode always (4,) (the same band for every state).
+
+        Examples
+        --------
+        >>> import adaptquad as aq
+        >>> aq.load_scenario("sim3").settling_tolerances().tolist()
+        [0.01, 0.01, 0.01, 0.01]
+        >>> hover = aq.load_scenario("hover")  # 2 % of a 10 deg initial roll error
+        >>> hover.cost.settling, hover.settling_tolerances().round(5).tolist()
+        ('relative', [0.01, 0.00349, 0.01, 0.01])
+        """
         x0 = self.initial.state() if x0 is None else np.asarray(x0, dtype=float)
         e0 = x0[..., 2:6] - self.reference.evaluate([0.0])[0]
         return np.asarray(self.cost.tolerances(e0), dtype=float)
 
     def to_dict(self) -> dict:
-        """Nested plain dict, in scenario-file form (round-trips through from_dict)."""
+        """The scenario as a nested plain dict, in scenario-file form.
+
+        Returns
+        -------
+        dict
+            ``"name"``, ``"description"``, ``"vehicle"`` (a table of the vehicle's values)
+            and one table per section (field -> value, tuples as lists, file names such as
+            ``lambda``), plus ``"variants"`` when there are any; the undrawn quantities of
+            ``[uncertainty]`` are left out. It round-trips:
+            :func:`adaptquad.scenario.scenario_from_dict` of it equals the scenario, and
+            :func:`adaptquad.scenario.to_toml` writes it as a scenario file.
+
+        Examples
+        --------
+        >>> import adaptquad as aq
+        >>> from adaptquad.scenario import scenario_from_dict
+        >>> sc = aq.load_scenario("sim3")
+        >>> d = sc.to_dict()
+        >>> d["gains"]["lambda"], d["simulation"]["dt_s"]
+        ([0.8193, 0.8193, 0.8193, 0.8193], 0.001)
+        >>> scenario_from_dict(d) == sc
+        True
+        """
         return scenario_to_dict(self)
 
     def replace(self, **overrides) -> Scenario:
-        """Apply dotted overrides, e.g. ``replace(**{"gains.lambda": 2.0})``."""
+        """A copy with dotted-name overrides applied, validated again as a whole.
+
+        Parameters
+        ----------
+        **overrides
+            ``section.field`` -> value, in scenario-file form and units, as the command line's
+            ``--set`` and the ``overrides`` of :func:`adaptquad.load_scenario`
+            (``"gains.lambda": 2.0``; ``"initial.attitude_deg": [5.0, 0.0, 0.0]`` in
+            degrees); ``name`` and ``description`` are plain keywords. Dotted names are not
+            Python identifiers, so pass them as ``**{...}``.
+
+        Returns
+        -------
+        Scenario
+            The new scenario; the scenario itself is unchanged.
+
+        Raises
+        ------
+        ConfigError
+            An unknown field, or a value that is not allowed (alone or with the rest).
+
+        Examples
+        --------
+        >>> import adaptquad as aq
+        >>> sc = aq.load_scenario("sim3")
+        >>> fast = sc.replace(**{"gains.lambda": 2.0, "simulation.duration_s": 5.0})
+        >>> fast.gains.lambda_, fast.simulation.duration_s
+        ((2.0, 2.0, 2.0, 2.0), 5.0)
+        >>> sc.gains.lambda_
+        (0.8193, 0.8193, 0.8193, 0.8193)
+        """
         return apply_overrides(self, overrides)
 
 
@@ -1333,10 +1558,19 @@ def _section_from_mapping(cls, data: Any, where: str):
         raise ConfigError(where, data, f"invalid value ({exc})") from None
 
 
-def scenario_from_dict(data: dict, base_dir: Path | None = None) -> Scenario:
-    """Build a Scenario from a nested mapping (as read from TOML). Unknown keys are errors."""
+def scenario_from_dict(data: dict, base_dir: Path | None = None, _seen: tuple = ()
+                       ) -> Scenario:
+    """Build a Scenario from a nested mapping (as read from TOML). Unknown keys are errors.
+
+    ``base = "sim3-uncertain"`` (a built-in name, or a scenario file's path relative to
+    ``base_dir``) starts from that scenario: each of this mapping's sections overrides the
+    base's fields one by one; ``vehicle`` as a file (a string, or a table with ``file``)
+    replaces the base's vehicle, and ``variants`` replaces its variants.
+    """
     if not isinstance(data, dict):
         raise ConfigError("scenario", data, "must be a table")
+    if "base" in data:
+        data = _on_base(data, base_dir, _seen)
     kwargs: dict = {}
     allowed = {"name", "description", "vehicle", "variants", *_SECTIONS}
     for key in data:
@@ -1399,6 +1633,32 @@ def scenario_from_dict(data: dict, base_dir: Path | None = None) -> Scenario:
     sc = Scenario(**kwargs)
     check_variants(sc)
     return sc
+
+
+def _on_base(data: dict, base_dir: Path | None, seen: tuple) -> dict:
+    """``data`` (without its ``base`` key) laid over the resolved base scenario's mapping."""
+    src = data["base"]
+    if not isinstance(src, str) or not src:
+        raise ConfigError("base", src, "must be a built-in scenario's name or a scenario file")
+    if src not in builtin_names():
+        p = Path(src)
+        src = str(base_dir / p if base_dir is not None and not p.is_absolute() else p)
+        key = str(Path(src).resolve())
+    else:
+        key = src
+    if key in seen:
+        raise ConfigError("base", data["base"], "is a base of itself (a cycle of scenario files)")
+    merged = scenario_to_dict(_load_scenario(src, (*seen, key)))
+    for k, v in data.items():
+        if k == "base":
+            continue
+        file_vehicle = k == "vehicle" and (isinstance(v, str)
+                                           or isinstance(v, dict) and "file" in v)
+        if isinstance(v, dict) and isinstance(merged.get(k), dict) and not file_vehicle:
+            merged[k] = {**merged[k], **v}
+        else:
+            merged[k] = v
+    return merged
 
 
 def check_variants(sc: Scenario) -> None:
@@ -1516,7 +1776,8 @@ def load_scenario(source: str | Path, overrides: dict | None = None) -> Scenario
         A built-in scenario's name (``"sim1"``, ``"sim2"``, ``"sim3"``, ``"sim3-uncertain"``,
         ``"hover"``, ``"figure8"``, ``"waypoints"``; :func:`list_scenarios`) or the path of a
         scenario file (schema: docs/scenario-schema.md). A file's relative paths (its
-        ``vehicle = "my-vehicle.toml"``) are taken from the file's folder.
+        ``vehicle = "my-vehicle.toml"``, its ``base = "other.toml"``) are taken from the
+        file's folder; ``base = "sim3-uncertain"`` starts the file from that scenario.
     overrides : dict, optional
         Dotted field -> value, applied after loading as the command line's ``--set`` is:
         ``{"gains.lambda": 2.0, "simulation.duration_s": 5.0}`` (SI units, angles in rad).
@@ -1541,6 +1802,11 @@ def load_scenario(source: str | Path, overrides: dict | None = None) -> Scenario
     >>> sc.simulation.duration_s, sc.simulation.dt_s
     (15.0, 0.001)
     """
+    sc = _load_scenario(source, ())
+    return apply_overrides(sc, overrides) if overrides else sc
+
+
+def _load_scenario(source: str | Path, seen: tuple) -> Scenario:
     from .fileio import decode_text, parse_toml, read_toml
 
     src = str(source)
@@ -1561,8 +1827,7 @@ def load_scenario(source: str | Path, overrides: dict | None = None) -> Scenario
                               f"({', '.join(builtin_names())})")
         data = read_toml(p, "scenario file")
         base = p.parent
-    sc = scenario_from_dict(data, base_dir=base)
-    return apply_overrides(sc, overrides) if overrides else sc
+    return scenario_from_dict(data, base_dir=base, _seen=seen)
 
 
 def builtin_names() -> list[str]:
@@ -1572,7 +1837,30 @@ def builtin_names() -> list[str]:
 
 
 def list_scenarios() -> list[tuple[str, str]]:
-    """(name, one-line description) of every built-in scenario."""
+    """The scenarios shipped with the package, with their descriptions.
+
+    Each is loaded (and validated) to read its description, as ``adaptquad scenarios``
+    lists them.
+
+    Returns
+    -------
+    list of tuple of (str, str)
+        ``(name, description)`` of every built-in scenario, sorted by name; each name is a
+        valid ``source`` of :func:`adaptquad.load_scenario`.
+
+    See Also
+    --------
+    adaptquad.load_scenario : Load one of them.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> names = [name for name, _ in aq.list_scenarios()]
+    >>> names
+    ['figure8', 'hover', 'sim1', 'sim2', 'sim3', 'sim3-uncertain', 'waypoints']
+    >>> dict(aq.list_scenarios())["sim3"].startswith("Paper Sim 3")
+    True
+    """
     return [(n, load_scenario(n).description) for n in builtin_names()]
 
 

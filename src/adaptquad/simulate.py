@@ -47,7 +47,52 @@ def controller_of(sc: Scenario):
 
 @np.errstate(all="ignore")  # overflows are checked below or become the kernel's statuses
 def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
-    """The kernel parameter row for a scenario (integration step ``dt``; default: the scenario)."""
+    """The kernel's parameter row of a scenario: one flight, as :func:`simulate_batch` flies it.
+
+    Everything the compiled kernel reads about a flight is a column of this row: the true
+    plant (Table 1 and the parameter schedule), the initial state, the controller's gains and
+    initial estimates, the reference, the exosystem's transition matrices expm(A dt) (eq. 43),
+    the observer gains (eqs. 45-49), the index's weights and settling band (eqs. 26-31), the
+    divergence limits and the rigid body's and outer loop's settings. Stack copies and change
+    their gains (:func:`set_gains`) to fly a batch.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The flight.
+    dt : float, optional
+        Integration step [s] the row is built for (the exosystem's and the turbulence's
+        transition matrices depend on it); default ``sc.simulation.dt_s``. Fly the row with
+        the same step.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_params,)
+        float64 row; its width depends on the controller kind (the column offsets are in
+        :mod:`adaptquad.kernels.names` and the controller's kernel module).
+
+    Raises
+    ------
+    ConfigError
+        expm(A dt) is not finite at this step, or the observer gains overflow.
+
+    See Also
+    --------
+    set_gains : Write gains into rows.
+    simulate_batch : Fly rows.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> P = aq.build_params(sc)
+    >>> P.ndim, P.dtype
+    (1, dtype('float64'))
+    >>> batch = np.tile(P, (4, 1))  # four copies of the flight
+    >>> aq.simulate_batch(batch, sc).status
+    ['ok', 'ok', 'ok', 'ok']
+    """
     from .errors import ConfigError
 
     dt = sc.simulation.dt_s if dt is None else dt
@@ -302,10 +347,58 @@ def _write_observer(P, rows, Lv, A, C) -> None:
 
 
 def set_gains(P: np.ndarray, names, values, kind: str = "adaptive") -> None:
-    """Write gains of controller ``kind`` into parameter rows in place.
+    """Write gains of controller ``kind`` into kernel parameter rows, in place.
 
-    ``names`` like ``"lambda"`` (all four channels) or ``"gamma1.phi"`` (one channel), from the
-    controller's ``GAINS``; ``values`` of shape (n_rows, len(names)).
+    The values are written as they are (no check that they are > 0, so that tuned gains on
+    the wall of a search box that includes 0 can be flown); quantities derived from the gains
+    are updated (the LQR gain matrix of new weights).
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (n_params,) or (n_rows, n_params)
+        Rows from :func:`build_params` of a scenario of this controller kind; modified in
+        place (a 1-D row too).
+    names : sequence of str
+        Gain names of the controller (adaptive: ``lambda``, ``gamma1``, ``k_d``, ``gamma2``;
+        pid: ``ko``, ``kp``, ``ki``, ``kd``; lqr: ``q_pos``, ``q_vel``, ``r``; smc:
+        ``lambda``, ``k``, ``eta``, ``phi``), each for all four outputs, or
+        ``gain.output`` for one (``"gamma1.phi"``; outputs ``z``, ``phi``, ``theta``,
+        ``psi``).
+    values : array_like, shape (n_rows, len(names))
+        One row of values per parameter row, in the gains' units (Lambda in 1/s, ...); a
+        single row (shape (1, len(names)) or (len(names),)) is written into every row.
+    kind : str, default "adaptive"
+        The controller kind the rows were built for (``sc.controller.kind``).
+
+    Returns
+    -------
+    None
+        ``P`` is modified in place.
+
+    Raises
+    ------
+    KeyError
+        A name that is not a gain of ``kind``.
+    ValueError
+        An unknown output after the dot, an unknown ``kind``, or ``values`` of a shape that
+        does not fit.
+
+    See Also
+    --------
+    build_params : The rows.
+    simulate_batch : Fly them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> P = np.tile(aq.build_params(sc), (3, 1))
+    >>> aq.set_gains(P, ["lambda", "gamma1.phi"], [[0.5, 0.1], [0.8, 0.2], [2.0, 0.3]])
+    >>> batch = aq.simulate_batch(P, sc)
+    >>> one = aq.simulate(sc, {"lambda": 2.0, "gamma1.phi": 0.3})  # row 2, recorded
+    >>> bool(batch.cost[2] == one.cost)
+    True
     """
     P = np.atleast_2d(P)
     values = np.atleast_2d(values)
@@ -324,7 +417,63 @@ def set_gains(P: np.ndarray, names, values, kind: str = "adaptive") -> None:
 
 @dataclass
 class Summary:
-    """Per-flight scalar results of a batch (arrays over flights), from the kernel's online sums."""
+    """Per-flight scalar results of a batch of flights, from the kernel's online sums.
+
+    What :func:`simulate_batch` returns (and ``SimResult.summary``, a batch of one): one
+    summary row per flight, accumulated while the flight runs (nothing is recorded over
+    time). ``len(summary)`` is the number of flights. The row's columns (their offsets are the
+    ``S_*`` names of :mod:`adaptquad.kernels.names`) also hold, per output, the settling
+    time's last exceedance, the integral of e^2, the largest and the final abs(e), and, per
+    rotor, IVCL (eqs. 26-28) and LRC (eq. 30); :func:`adaptquad.montecarlo.flight_table`
+    turns summary rows into named per-flight metrics.
+
+    Parameters
+    ----------
+    raw : numpy.ndarray, shape (n, n_summary)
+        The kernel's summary rows.
+
+    Attributes
+    ----------
+    raw : numpy.ndarray, shape (n, n_summary)
+        The kernel's summary rows, float64.
+    status : list of str, length n
+        Per flight: ``"ok"`` (completed), ``"diverged"`` (beyond ``[limits]``, a non-finite
+        state or a wound-up estimate) or ``"stopped"`` (stopped early by the paper's tuner).
+    status_code : numpy.ndarray of int, shape (n,)
+        The kernel's status codes: 0 completed, 1 non-finite state, 2 roll or pitch, 3
+        linear speed, 4 angular rate, 5 parameter estimate beyond its limit, 6 stopped early.
+    t_end : numpy.ndarray, shape (n,)
+        Time at which each flight ended [s]: its duration, or the time of divergence or early
+        stop.
+    final_state : numpy.ndarray, shape (n, n_states)
+        The state at the end: the 12 plant states in the order of :class:`SimResult`
+        (SI units, rad), the observer's 8, then the controller's own (for the adaptive
+        controller a_hat [kg, kg m^2] and D_hat), then any plant variant's.
+    cost : numpy.ndarray, shape (n,)
+        The kernel's J: the paper's index of eq. 31 (SIVCL + SST + SLRS with ``cost.a``,
+        ``b``, ``c`` and the normalisation), plus ``cost.paper_penalty`` x (2 - t_end / T)
+        for a diverged flight (3 x the penalty if J overflows; a flight stopped early
+        reports its lower bound). It is the paper's J whatever ``cost.form``; the scenario's
+        index (the default ``"tracking"`` form) is
+        :func:`adaptquad.performance.scenario_index` of :attr:`raw`.
+
+    See Also
+    --------
+    simulate_batch : Returns one.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> P = np.tile(aq.build_params(sc), (2, 1))
+    >>> aq.set_gains(P, ["lambda"], [[0.8], [2.0]])
+    >>> summary = aq.simulate_batch(P, sc)
+    >>> len(summary), summary.status, summary.status_code.tolist()
+    (2, ['ok', 'ok'], [0, 0])
+    >>> summary.t_end.tolist(), summary.cost.shape, summary.final_state.shape[0]
+    ([1.0, 1.0], (2,), 2)
+    """
 
     raw: np.ndarray  # (n, N_S)
 
@@ -333,32 +482,151 @@ class Summary:
 
     @property
     def status_code(self) -> np.ndarray:
+        """The kernel's status code per flight (0: completed), shape (n,)."""
         return self.raw[:, K.S_STATUS].astype(int)
 
     @property
     def status(self) -> list[str]:
+        """``"ok"``, ``"diverged"`` or ``"stopped"`` per flight."""
         return [K.STATUS_NAMES[c] for c in self.status_code]
 
     @property
     def t_end(self) -> np.ndarray:
+        """End time of each flight [s], shape (n,)."""
         return self.raw[:, K.S_T_END]
 
     @property
     def final_state(self) -> np.ndarray:
+        """The whole state at the end of each flight, shape (n, n_states)."""
         return self.raw[:, K.S_Y:]  # the state ends the row
 
     @property
     def cost(self) -> np.ndarray:
-        """J of eq. 31 (with the divergence penalty where a flight diverged)."""
+        """J of eq. 31 (with the divergence penalty where a flight diverged), shape (n,)."""
         return self.raw[:, K.S_J]
 
 
 @dataclass
 class SimResult:
-    """One recorded flight. Arrays are over the recorded control samples (times ``t``).
+    """One recorded flight, as :func:`simulate` returns it.
 
-    States use the 12-state order [x, y, z, phi, theta, psi, x_dot, y_dot, z_dot, phi_dot,
-    theta_dot, psi_dot] (rad for angles). Commands are held over each control period.
+    Every array runs over the recorded control samples, times ``t``: every
+    ``simulation.record_every``-th control sample from t = 0, up to the end of the flight
+    (or the sample before it diverged), n of them. Values are those at the sample; the
+    commands are then held over the control period. States use the 12-state order [x, y, z,
+    phi, theta, psi, x_dot, y_dot, z_dot, phi_dot, theta_dot, psi_dot] (Euler angles and
+    their rates; m, rad, m/s, rad/s; for the rigid-body plant too), outputs the order q = [z,
+    phi, theta, psi], parameters the order a = [m, Ixx, Iyy, Izz]. Angles are in radians
+    (the figures of :mod:`adaptquad.plots` show degrees). A diverged flight is a result with
+    :attr:`status` ``"diverged"``, never an exception.
+
+    Parameters
+    ----------
+    scenario, t, states, estimates, dhat_bias, kappa, chi, reference, reference_rate : object
+        The attributes of the same names (a SimResult is built by :func:`simulate`).
+    w_cmd, w_app, u_cmd, u_app, disturbance, disturbance_estimate, true_params : object
+        As above.
+    s, lyapunov, saturated, summary, control_period_s, controller_states : object
+        As above.
+    position_reference, measured, controller_record : object
+        As above.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario flown.
+    t : numpy.ndarray, shape (n,)
+        Sample times [s].
+    states : numpy.ndarray, shape (n, 12)
+        The plant's state (order above).
+    estimates : numpy.ndarray, shape (n, 4)
+        a_hat [kg, kg m^2] of the adaptive law (eq. 23); the constant nominal model a_n for a
+        controller without estimates.
+    dhat_bias : numpy.ndarray, shape (n, 4)
+        D_hat of eq. 24 [N, N m] (0 for the baselines and while Gamma2 = 0).
+    kappa : numpy.ndarray, shape (n, 8)
+        The disturbance observer's state (eq. 47).
+    chi : numpy.ndarray, shape (n, 8)
+        The exosystem's state (eq. 43; d = C chi).
+    reference : numpy.ndarray, shape (n, 4)
+        q_d [m, rad]: the desired outputs (with a ``[trajectory]``: z_d, the outer loop's
+        filtered roll and pitch commands, and psi_d).
+    reference_rate : numpy.ndarray, shape (n, 4)
+        q_d_dot [m/s, rad/s].
+    w_cmd : numpy.ndarray, shape (n, 4)
+        Commanded rotor speeds [rad/s]: the signed square root of the allocation's squared
+        speeds (eq. 5 inverted), possibly outside the limits.
+    w_app : numpy.ndarray, shape (n, 4)
+        Applied rotor speeds [rad/s]: after the rotor limits (``rotors.limits``), and with
+        ``plant.tau_m_s`` > 0 the lagging rotors' speeds.
+    u_cmd, u_app : numpy.ndarray, shape (n, 4)
+        Commanded and applied inputs [u1, u2, u3, u4]: total thrust [N] and roll, pitch and
+        yaw torques [N m].
+    disturbance : numpy.ndarray, shape (n, 4)
+        The true disturbance d [m/s^2, rad/s^2] (accelerations, errata 9; 0 while off).
+    disturbance_estimate : numpy.ndarray, shape (n, 4)
+        The observer's d_hat [m/s^2, rad/s^2] (0 with the observer off).
+    true_params : numpy.ndarray, shape (n, 4)
+        The true a = [m, Ixx, Iyy, Izz] [kg, kg m^2] (they change over a
+        ``plant.schedule_times_s`` schedule).
+    s : numpy.ndarray, shape (n, 4)
+        The sliding variable s = e_dot + Lambda e [m/s, rad/s] (adaptive, errata 1), sigma
+        (smc), NaN for the other controllers.
+    lyapunov : numpy.ndarray, shape (n,)
+        V of eq. 13 with D = 0 (adaptive; mixed units), NaN for the other controllers.
+    saturated : numpy.ndarray of bool, shape (n,)
+        A rotor command was outside [``w_min``, ``w_max``] at the sample.
+    summary : Summary
+        The kernel's summary of the flight (a batch of one): status, end time, J.
+    control_period_s : float
+        The control period T_c [s].
+    controller_states : numpy.ndarray, shape (n, n_c)
+        The controller's continuous states (adaptive: a_hat, then D_hat; n_c = 0 for a
+        controller without states).
+    position_reference : numpy.ndarray, shape (n, 3), or None
+        p_d [m] of a ``[trajectory]``; None without one.
+    measured : numpy.ndarray, shape (n, 12), or None
+        The 12 rows the controller saw (noise, bias, delay of ``plant.sensor_*``); None when
+        every sensor effect is off (the controller sees the true state).
+    controller_record : dict of str to numpy.ndarray
+        The controller's own recorded arrays, each (n, ...) (pid: ``"integral"``,
+        ``"rate_error"``); empty for the adaptive controller.
+    outputs : numpy.ndarray, shape (n, 4)
+        q = [z, phi, theta, psi] [m, rad] (columns 2-5 of ``states``; property).
+    errors : numpy.ndarray, shape (n, 4)
+        e = q - q_d [m, rad] (property).
+    status : str
+        ``"ok"``, ``"diverged"`` or ``"stopped"`` (property).
+    status_code : int
+        The kernel's status code (0 completed; see :class:`Summary`; property).
+    status_message : str
+        ``"completed 15 s"``, or why and when the flight diverged (property).
+    cost : float
+        The kernel's J (``Summary.cost``): the paper's index of eq. 31 with the divergence
+        penalty, whatever ``cost.form``; :func:`adaptquad.flight_metrics` gives the
+        scenario's index too (property).
+
+    See Also
+    --------
+    simulate : Returns one.
+    flight_metrics : Its metrics as a JSON-ready dict.
+    adaptquad.plots.plot_tracking : Figures of it.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> result = aq.simulate(sc)
+    >>> result.t.shape, result.states.shape, result.estimates.shape
+    ((1000,), (1000, 12), (1000, 4))
+    >>> float(result.t[-1]), result.control_period_s
+    (0.999, 0.001)
+    >>> result.status, result.status_message
+    ('ok', 'completed 1 s')
+    >>> result.errors[0].round(3).tolist()  # z from 0 to 1 m, angles 10 deg off
+    [-1.0, 0.175, 0.175, 0.175]
+    >>> result.position_reference is None, result.measured is None
+    (True, True)
     """
 
     scenario: Scenario
@@ -389,14 +657,18 @@ class SimResult:
 
     @property
     def status(self) -> str:
+        """``"ok"``, ``"diverged"`` or ``"stopped"``."""
         return self.summary.status[0]
 
     @property
     def status_code(self) -> int:
+        """The kernel's status code (0: completed)."""
         return int(self.summary.status_code[0])
 
     @property
     def status_message(self) -> str:
+        """How the flight ended, e.g. ``"completed 15 s"`` or the reason and time of its
+        divergence."""
         code = self.status_code
         t = float(self.summary.t_end[0])
         if code == K.ST_OK:
@@ -405,16 +677,17 @@ class SimResult:
 
     @property
     def outputs(self) -> np.ndarray:
-        """q = [z, phi, theta, psi] over time."""
+        """q = [z, phi, theta, psi] over time [m, rad], shape (n, 4)."""
         return self.states[:, 2:6]
 
     @property
     def errors(self) -> np.ndarray:
-        """e = q - q_d over time."""
+        """e = q - q_d over time [m, rad], shape (n, 4)."""
         return self.outputs - self.reference
 
     @property
     def cost(self) -> float:
+        """The kernel's J: eq. 31 with the divergence penalty (the paper's form)."""
         return float(self.summary.cost[0])
 
 
@@ -453,13 +726,71 @@ def check_flight_memory(sc: Scenario, writing: bool = True) -> None:
 
 def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = None,
              seed: int | None = None) -> SimResult:
-    """Run one flight of a scenario with its trajectory recorded.
+    """Fly one flight of a scenario with its trajectory recorded.
 
-    ``gains`` (name -> value, names as in ``tuning.parameters``, e.g. ``{"lambda": 0.8}``)
-    overrides the scenario's gains without the > 0 check of scenario files, so that tuned gains
-    on the wall of a search box that includes 0 can be flown. ``sample``: fly sample ``sample``
-    of the scenario's ``[uncertainty]`` (seed ``seed``, default the section's), bit for bit the
-    flight of that sample in a Monte-Carlo study (:mod:`adaptquad.montecarlo`).
+    The closed loop of the scenario (by default the paper's: the model of eq. 6 with the
+    allocation of eq. 5, the adaptive controller of eqs. 9-25, the disturbance of eq. 43 and
+    its observer, eqs. 45-49 and 54) is integrated by RK4 at ``simulation.dt_s`` with the
+    command held over each control period, in the same compiled kernel as
+    :func:`simulate_batch`: the flight is bit for bit the one a batch flies. The index
+    (eqs. 26-31) is accumulated online into ``result.summary``.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The flight (``simulation.duration_s``, ``dt_s``, ``control_period_s``,
+        ``record_every``, ...).
+    gains : dict of str to float, optional
+        Gains flown instead of the scenario's: name -> value, the names of
+        :func:`set_gains` (``{"lambda": 0.8}`` for all four outputs, ``{"gamma1.phi":
+        1000.0}`` for one). Written without the > 0 check of scenario files, so that tuned
+        gains on the wall of a search box that includes 0 can be flown.
+    sample : int, optional
+        Fly sample ``sample`` (>= 0) of the scenario's ``[uncertainty]`` instead of the
+        nominal scenario: bit for bit that sample's flight in
+        :func:`adaptquad.montecarlo` (whose worst samples are replayed this way).
+    seed : int, optional
+        The sampling seed of ``sample``; default ``sc.uncertainty.seed``.
+
+    Returns
+    -------
+    SimResult
+        The recorded flight: about ``duration_s / (control_period_s * record_every)``
+        samples of every signal, the status, and the summary (J, settling data).
+
+    Raises
+    ------
+    ConfigError
+        The record would not fit in memory (raise ``simulation.record_every``), or ``sample``
+        or ``seed`` is out of range.
+    KeyError
+        A name in ``gains`` that is not a gain of the scenario's controller.
+
+    See Also
+    --------
+    simulate_batch : Many flights at once, summaries only.
+    flight_metrics : The flight's metrics.
+    adaptquad.plots.plot_tracking : Its figures.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> result = aq.simulate(sc)
+    >>> result.status, len(result.t)
+    ('ok', 1000)
+    >>> round(float(result.outputs[-1, 0]), 3)  # z [m] after 1 s, climbing to 1 m
+    0.609
+    >>> stiff = aq.simulate(sc, {"lambda": 2.0, "k_d": 1.0})
+    >>> stiff.status
+    'ok'
+
+    A sample of the uncertainty, as a Monte-Carlo study flies it:
+
+    >>> unc = aq.load_scenario("sim3-uncertain", {"simulation.duration_s": 1.0})
+    >>> flight = aq.simulate(unc, sample=3)
+    >>> bool(flight.true_params[0, 0] != unc.vehicle.m)  # a drawn mass
+    True
     """
     sim = sc.simulation
     n_rec = n_records(sc)
@@ -518,9 +849,53 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
 
 def simulate_batch(P: np.ndarray, sc: Scenario, dt: float | None = None,
                    control_period: float | None = None) -> Summary:
-    """Run many flights (rows of P, e.g. from :func:`build_params` + :func:`set_gains`) at once.
+    """Fly many flights in one call of the compiled kernel; return their summaries.
 
-    Integration step, control period and duration come from the scenario unless given.
+    Each row of ``P`` is an independent flight of the scenario's closed loop (as
+    :func:`simulate` flies it, without the record), run in blocks of 8 lanes on every numba
+    thread. A flight's result does not depend on the batch, its position in it or the
+    number of threads.
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (n, n_params)
+        Kernel parameter rows, e.g. copies of :func:`build_params` of ``sc`` with gains
+        written by :func:`set_gains`. They must be built for the scenario's controller kind
+        and plant (the row layout), and for the integration step flown.
+    sc : Scenario
+        Gives the kernel (controller kind, plant, reference), the duration
+        (``simulation.duration_s``) and, unless given, the step and the control period.
+    dt : float, optional
+        Integration step [s]; default ``sc.simulation.dt_s``.
+    control_period : float, optional
+        Control period [s], a whole multiple of ``dt``; default
+        ``sc.simulation.control_period_s``.
+
+    Returns
+    -------
+    Summary
+        One summary row per flight (``summary.status``, ``summary.t_end`` [s],
+        ``summary.cost``, ...).
+
+    See Also
+    --------
+    build_params, set_gains : Build the rows.
+    simulate : One flight with its trajectory recorded.
+    adaptquad.montecarlo : Batches of uncertain flights, with statistics.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> lambdas = np.array([[0.5], [1.0], [2.0], [4.0]])
+    >>> P = np.tile(aq.build_params(sc), (len(lambdas), 1))
+    >>> aq.set_gains(P, ["lambda"], lambdas)
+    >>> summary = aq.simulate_batch(P, sc)
+    >>> summary.status
+    ['ok', 'ok', 'ok', 'ok']
+    >>> summary.cost.shape, bool(np.all(np.isfinite(summary.cost)))
+    ((4,), True)
     """
     sim = sc.simulation
     dt = sim.dt_s if dt is None else dt
