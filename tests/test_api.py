@@ -179,3 +179,26 @@ def test_scenario_base(tmp_path):
     (tmp_path / "e.toml").write_text('base = "missing.toml"\n')
     with pytest.raises(ConfigError, match="no such file"):
         aq.load_scenario(tmp_path / "e.toml")
+
+
+def test_gain_names_are_checked():
+    """simulate(gains=...) and montecarlo refuse a gain the controller does not have with a
+    ConfigError naming it (it was a KeyError, and an internal error from the CLI)."""
+    sc = load_scenario("sim3-uncertain", SHORT)
+    with pytest.raises(ConfigError, match="nope"):
+        aq.simulate(sc, {"nope": 1.0})
+    with pytest.raises(ConfigError, match="must be a number"):
+        aq.simulate(sc, {"lambda": [1.0, 2.0]})
+    pid = sc.replace(**{"controller.kind": "pid", "observer.compensate": False})
+    with pytest.raises(ConfigError, match="not a gain of the pid controller"):
+        aq.montecarlo(pid, 4, gains={"adaptive": {"lambda": 2.0}}, record=0)
+
+
+def test_simulate_flies_a_tuned_point_with_design_choices():
+    """simulate(sc, chosen_gains) with design parameters is the tuner's flight of that point."""
+    sc = load_scenario("sim3-uncertain", SHORT)
+    point = {"lambda": 3.1, "observer.enabled": 0.1, "rotors.priority": 0.9}
+    a = aq.simulate(sc, point, sample=3)
+    b = aq.simulate(aq.apply_gains(sc, point), sample=3)
+    np.testing.assert_array_equal(a.states, b.states)
+    np.testing.assert_array_equal(a.summary.raw, b.summary.raw)

@@ -393,6 +393,10 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
     labels = [g.label for g in sets]
     if len(set(labels)) != len(labels):
         raise ConfigError("--gains", labels, "gain-set labels must be distinct")
+    from .simulate import check_gain_names
+
+    for g in sets:
+        check_gain_names(sc, [k for k, _ in g.gains], f"--gains {g.label}")
     record = max(0, min(int(record), n_samples))
     ids = np.arange(n_samples)
     chunks = _chunks(n_samples, record)

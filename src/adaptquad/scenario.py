@@ -1780,7 +1780,9 @@ def load_scenario(source: str | Path, overrides: dict | None = None) -> Scenario
         file's folder; ``base = "sim3-uncertain"`` starts the file from that scenario.
     overrides : dict, optional
         Dotted field -> value, applied after loading as the command line's ``--set`` is:
-        ``{"gains.lambda": 2.0, "simulation.duration_s": 5.0}`` (SI units, angles in rad).
+        ``{"gains.lambda": 2.0, "simulation.duration_s": 5.0}``, in the scenario file's units
+        (SI; angles in rad except fields whose name ends in ``_deg``, and the angles of
+        ``reference.offset`` and ``reference.amplitude``, in degrees).
 
     Returns
     -------

@@ -346,6 +346,31 @@ def _write_observer(P, rows, Lv, A, C) -> None:
     P[rows, K.P_CLV:K.P_CLV + 16] = (C @ Lv).ravel()
 
 
+def check_gain_names(sc: Scenario, names, field: str) -> None:
+    """Refuse (ConfigError naming ``field``) a name that is neither a gain of the scenario's
+    controller (optionally ``.z`` / ``.phi`` / ``.theta`` / ``.psi``) nor a design parameter."""
+    from .errors import ConfigError
+
+    kind = kind_of(sc)
+    own = controllers.module(kind).GAINS
+    for name in names:
+        base, _, out = str(name).partition(".")
+        if name in DESIGN_PARAMETERS or (base in own and (not out or out in OUTPUTS)):
+            continue
+        raise ConfigError(field, name, f"not a gain of the {kind} controller ("
+                          f"{', '.join(own) or 'none'}, optionally .z/.phi/.theta/.psi) nor a "
+                          f"design parameter ({', '.join(DESIGN_PARAMETERS)})")
+
+
+def _number(field: str, name: str, v) -> float:
+    from .errors import ConfigError
+
+    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+        raise ConfigError(f"{field}: {name}", v, "must be a number (one value; name one "
+                          "output, e.g. gamma1.phi, for a per-output gain)")
+    return float(v)
+
+
 def set_gains(P: np.ndarray, names, values, kind: str = "adaptive") -> None:
     """Write gains of controller ``kind`` into kernel parameter rows, in place.
 
@@ -743,8 +768,11 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
     gains : dict of str to float, optional
         Gains flown instead of the scenario's: name -> value, the names of
         :func:`set_gains` (``{"lambda": 0.8}`` for all four outputs, ``{"gamma1.phi":
-        1000.0}`` for one). Written without the > 0 check of scenario files, so that tuned
-        gains on the wall of a search box that includes 0 can be flown.
+        1000.0}`` for one), and the tuner's design parameters (``observer.pole``, ... as
+        coded in its search: a tune result's ``chosen_gains`` flies as validated). Written
+        without the > 0 check of scenario files, so that tuned gains on the wall of a search
+        box that includes 0 can be flown; a name the controller does not have is a
+        ConfigError.
     sample : int, optional
         Fly sample ``sample`` (>= 0) of the scenario's ``[uncertainty]`` instead of the
         nominal scenario: bit for bit that sample's flight in
@@ -810,8 +838,9 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
         else:
             P = build_params(sc)
         if gains:
-            set_gains(P[None, :], list(gains), np.array([list(gains.values())], dtype=float),
-                      kind=kind_of(sc))
+            check_gain_names(sc, list(gains), "gains")
+            set_design(P[None, :], sc, list(gains),
+                       np.array([[_number("gains", k, v) for k, v in gains.items()]]))
     ctrl = controller_of(sc)
     S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, sim.record_every, driver_of(sc))
     r = R[0]
