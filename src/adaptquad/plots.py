@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 __all__ = ["plot_tracking", "plot_estimates", "plot_disturbance", "plot_hover_comparison",
            "plot_xy", "plot_rotors", "plot_lyapunov", "plot_pso_history", "plot_particles",
            "plot_ecdf", "plot_envelopes", "plot_sensitivity", "plot_tuning_history",
-           "save_figure"]
+           "plot_outputs_overlay", "plot_path3d", "save_figure", "standard_figures"]
 
 _OUT_LABELS = ("z [m]", r"$\phi$ [deg]", r"$\theta$ [deg]", r"$\psi$ [deg]")
 _OUT_SCALE = np.array([1.0, 180 / np.pi, 180 / np.pi, 180 / np.pi])
@@ -109,8 +109,30 @@ def plot_tracking(result, fig: Figure | None = None) -> Figure:
 
 
 def plot_outputs_overlay(runs, fig: Figure | None = None) -> Figure:
-    """z, phi, theta, psi of several flights of one scenario overlaid with the reference;
-    ``runs`` = [(label, SimResult), ...] (e.g. one per controller)."""
+    """The four outputs of several flights overlaid, with the first flight's reference.
+
+    Parameters
+    ----------
+    runs : list of (str, SimResult)
+        Labelled recorded flights of one scenario (e.g. one per controller kind); the first
+        one's reference is drawn dashed.
+    fig : matplotlib.figure.Figure, optional
+        Figure to draw into (cleared); a new one by default.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        2 x 2 axes: z [m], phi, theta, psi [deg] against time [s].
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> fast = aq.simulate(sc, {"lambda": 2.0})
+    >>> fig = aq.plots.plot_outputs_overlay([("paper", aq.simulate(sc)), ("lambda 2", fast)])
+    >>> len(fig.axes)
+    4
+    """
     fig, axes = _grid(fig, 2, 2)
     first = runs[0][1]
     qd = first.reference * _OUT_SCALE
@@ -323,8 +345,30 @@ def plot_xy(result_on, result_off=None, ax=None, fig: Figure | None = None,
 
 
 def plot_path3d(result, fig: Figure | None = None) -> Figure:
-    """3-D tracking (a ``[trajectory]``): the flown path against p_d in 3-D, and the position
-    error |p - p_d| with its x, y, z parts over time."""
+    """3-D tracking: the flown path against the position reference, and the position error.
+
+    Parameters
+    ----------
+    result : SimResult
+        A recorded flight of a scenario with a ``[trajectory]`` (3-D position tracking, e.g.
+        ``figure8`` or ``waypoints``), so that ``result.position_reference`` is set.
+    fig : matplotlib.figure.Figure, optional
+        Figure to draw into; a new one by default.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Left: the path p(t) and p_d(t) in 3-D [m]. Right: the error norm ``abs(p - p_d)`` and
+        its x, y, z parts [m] against time [s].
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> sc = aq.load_scenario("figure8", {"simulation.duration_s": 1.0})
+    >>> fig = aq.plots.plot_path3d(aq.simulate(sc))
+    >>> len(fig.axes) >= 2
+    True
+    """
     if fig is None:
         fig = Figure(figsize=(12.0, 5.0), layout="constrained")
     ax = fig.add_subplot(1, 2, 1, projection="3d")
@@ -824,8 +868,27 @@ def save_figure(fig: Figure, path) -> Path:
 
 
 def standard_figures(result) -> dict:
-    """The figures of one flight, by file stem: tracking, estimates, rotors, x-y, Lyapunov, and
-    the disturbance with its estimate when the observer is on."""
+    """The figures ``adaptquad simulate`` writes for one flight, by file stem.
+
+    Parameters
+    ----------
+    result : SimResult
+        A recorded flight.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        ``tracking``, ``estimates``, ``rotors``, ``xy`` and ``lyapunov``; ``disturbance``
+        (with its estimate) when the observer is on; ``path3d`` for 3-D tracking.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> figs = aq.plots.standard_figures(aq.simulate(aq.load_scenario("sim3", {
+    ...     "simulation.duration_s": 1.0})))
+    >>> sorted(figs)
+    ['disturbance', 'estimates', 'lyapunov', 'rotors', 'tracking', 'xy']
+    """
     figs = {
         "tracking": plot_tracking(result),
         "estimates": plot_estimates(result),
