@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import adaptquad as aq
+from adaptquad.api import write_tuned
 from adaptquad.errors import ConfigError
 from adaptquad.montecarlo import GainSet, run_study
 from adaptquad.scenario import load_scenario, scenario_to_dict
@@ -202,3 +203,65 @@ def test_simulate_flies_a_tuned_point_with_design_choices():
     b = aq.simulate(aq.apply_gains(sc, point), sample=3)
     np.testing.assert_array_equal(a.states, b.states)
     np.testing.assert_array_equal(a.summary.raw, b.summary.raw)
+
+
+def test_simulate_batch_refuses_rows_and_periods_it_cannot_fly():
+    """Rows of another layout were read past their end, and a control period that is not a
+    whole multiple of dt (or below it: ratio 0, no control at all) was flown silently."""
+    sc = load_scenario("sim3", SHORT)
+    P = np.tile(aq.build_params(sc), (2, 1))
+    with pytest.raises(ConfigError, match=r"^P = "):
+        aq.simulate_batch(P[:, :400], sc)
+    with pytest.raises(ConfigError, match="P"):
+        aq.simulate_batch(P[0], sc)
+    for tc in (1e-4, 1.5e-3):
+        with pytest.raises(ConfigError, match="control_period"):
+            aq.simulate_batch(P, sc, control_period=tc)
+    assert aq.simulate_batch(P, sc, control_period=2e-3).status == ["ok", "ok"]
+
+
+def test_openloop_study_and_envelope_times():
+    """An openloop scenario has no gains (a study of it flies); a study's envelope times are
+    those of any flight still flying, not only of sample 0."""
+    ol = load_scenario("hover", {**SHORT, "controller.kind": "openloop",
+                                 "observer.enabled": False, "openloop.base_rad_s": [225.6] * 4})
+    assert ol.controller_gains() == {}
+    st = aq.montecarlo(ol, 4, record=4)
+    assert list(st.tables) == ["scenario"] and st.gain_sets[0].gains == ()
+    sc = load_scenario("sim3-uncertain")  # 15 s: sample 0 diverges with these gains
+    st = aq.montecarlo(sc, 16, record=16, include_scenario=False,
+                       gains={"wild": {"lambda": 50.0}})
+    code = st.tables["wild"]["status_code"]
+    assert code[0] != 0 and (code == 0).any()
+    t = st.envelopes["wild"]["t"]
+    assert np.all(np.isfinite(t)) and t[-1] == pytest.approx(15.0, abs=0.05)
+
+
+def test_tune_writes_the_tuned_scenario(tmp_path):
+    """aq.tune(sc, out_dir) writes tuned.toml (apply_gains of the chosen gains); a gain of 0
+    (the paper's linear box from 0) leaves result.json alone with a warning."""
+    from adaptquad.errors import AdaptquadWarning
+
+    sc = load_scenario("sim3-uncertain", ROBUST_SMALL)
+    res = aq.tune(sc, tmp_path / "r")
+    tuned = load_scenario(tmp_path / "r" / "tuned.toml")
+    assert scenario_to_dict(tuned) == scenario_to_dict(aq.apply_gains(sc, res["chosen_gains"]))
+    paper = load_scenario("sim3", SHORT)
+    with pytest.raises(ConfigError, match="gains.lambda"):
+        write_tuned(tmp_path, paper, {"lambda": 0.0})
+    assert not (tmp_path / "tuned.toml").exists()
+
+    class Zero:  # the paper's PSO on its linear box [0, 500]^3 can return a gain of 0
+        def to_json_dict(self):
+            return {"best_gains": {"lambda": 0.0, "gamma1": 1.0, "k_d": 1.0}, "best_cost": 1.0}
+
+    import adaptquad.objective
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(adaptquad.objective, "tune_scenario", lambda *a, **k: Zero())
+    try:
+        with pytest.warns(AdaptquadWarning, match="no tuned.toml"):
+            res = aq.tune(paper, tmp_path / "p")
+    finally:
+        mp.undo()
+    assert res["best_gains"]["lambda"] == 0.0 and not (tmp_path / "p" / "tuned.toml").exists()

@@ -11,7 +11,6 @@ import math
 import os
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
@@ -119,9 +118,12 @@ def check_tune_custom_vehicle(out: str, cwd: Path) -> None:
     assert sc.name == "my-quad" and sc.vehicle == veh and sc.uncertainty.active
     res = json.loads((d / "tune" / "result.json").read_text())
     assert res["spec"]["budget"] == 600 and res["spec"]["validation_samples"] == 64
-    gains = tomllib.loads((d / "tuned-gains.toml").read_text())["gains"]
-    assert gains == res["best_gains"]  # exported exactly
-    assert list(gains) == list(aq.load_scenario("sim3-uncertain").tuning.parameters)
+    assert list(res["best_gains"]) == list(aq.load_scenario("sim3-uncertain").tuning.parameters)
+    tuned = aq.load_scenario(d / "tune" / "tuned.toml")  # exported exactly
+    assert tuned.to_dict() == aq.apply_gains(aq.load_scenario(d / "my-quad.toml", {
+        "tuning.budget": 600, "tuning.samples": 8, "tuning.rescore_top": 4,
+        "tuning.rescore_samples": 16, "tuning.validation_samples": 64,
+        "tuning.validate_top": 2, "simulation.duration_s": 6.0}), res["best_gains"]).to_dict()
     rows = {c["label"]: c for c in res["validation"]["candidates"]}
     # validated on the held-out flights, the tuned gains beat the paper's Table 2 row 1
     assert rows[res["chosen_label"]]["mean"] < rows["paper row 1"]["mean"]

@@ -141,8 +141,10 @@ def tune(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None
         ``tuning.upper`` or ``tuning.box``, ``tuning.budget`` in flights, ...; see the
         scenario schema).
     out_dir : path, optional
-        Folder for checkpoints and ``result.json``; a run with the same spec resumes from it.
-        ``None`` keeps everything in memory.
+        Folder for checkpoints, ``result.json`` and ``tuned.toml`` (the scenario with the
+        chosen gains in its fields, :func:`apply_gains`; not written when a gain is 0, which
+        a scenario file cannot hold); a run with the same spec resumes from it. ``None``
+        keeps everything in memory.
     workers : int, optional
         Worker processes (default: this process, the kernel on every core).
     dask : str, optional
@@ -157,9 +159,13 @@ def tune(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None
     dict
         The content of ``result.json``. Both tunings give ``"best_gains"`` (gain name ->
         value, e.g. ``{"lambda": 0.82, "gamma1": 0.32, "k_d": 0.57}``) and ``"best_cost"``
-        (the index, dimensionless). The robust tuning adds ``"chosen_gains"`` (the best
-        validated candidate, equal to ``"best_gains"``), ``"validation"`` (per candidate:
-        mean, CVaR95, success rate, each term) and ``"history"``.
+        (the index, dimensionless). For the paper's tuning ``best_cost`` is the cost of
+        ``best_gains``. The robust tuning's ``best_gains`` equals ``"chosen_gains"``, the best
+        *validated* candidate, while ``best_cost`` is the best *training* cost of the search
+        (of ``result["best_training"]["gains"]``, which may be another point); the chosen
+        candidate's validated cost is ``result["validation"]["chosen"]``. It adds
+        ``"validation"`` (per candidate: mean, CVaR95, success rate, each term) and
+        ``"history"``.
 
     Examples
     --------
@@ -175,12 +181,37 @@ def tune(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None
     if sc.tuning.robust:
         from .robust import tune_robust
 
-        return tune_robust(sc, out_dir, workers=workers, dask=dask, progress=progress,
-                           force=force)
-    from .objective import tune_scenario
+        res = tune_robust(sc, out_dir, workers=workers, dask=dask, progress=progress,
+                          force=force)
+    else:
+        from .objective import tune_scenario
 
-    res = tune_scenario(sc, out_dir, workers=workers, dask=dask, progress=progress, force=force)
-    return res.to_json_dict()
+        res = tune_scenario(sc, out_dir, workers=workers, dask=dask, progress=progress,
+                            force=force).to_json_dict()
+    if out_dir is not None:
+        try:
+            write_tuned(Path(out_dir), sc, res["best_gains"])
+        except ConfigError as exc:  # a gain of 0 (a linear box from 0): result.json stays
+            import warnings
+
+            from .errors import AdaptquadWarning
+
+            warnings.warn(f"no tuned.toml: {exc}", AdaptquadWarning, stacklevel=2)
+    return res
+
+
+def write_tuned(out_dir: Path, sc: Scenario, gains: Mapping[str, float]) -> Path:
+    """Write ``out_dir/tuned.toml``: ``sc`` with ``gains`` in its fields (:func:`apply_gains`).
+
+    Raises ConfigError, before writing anything, when a scenario file cannot hold the gains
+    (a gain of 0)."""
+    from .results import write_text
+    from .scenario import scenario_to_dict, to_toml
+
+    text = to_toml(scenario_to_dict(apply_gains(sc, gains)))
+    path = Path(out_dir) / "tuned.toml"
+    write_text(path, text)
+    return path
 
 
 def apply_gains(sc: Scenario, gains: Mapping[str, float]) -> Scenario:

@@ -321,20 +321,15 @@ def _tune_robust(args, con: _Console, argv: list[str], sc, out: Path) -> int:
 
 
 def _write_tuned(out: Path, sc, gains: dict, con: _Console) -> Path | None:
-    """``out/tuned.toml``: the scenario with the chosen gains in its fields (api.apply_gains);
-    None, with a warning line, when a scenario file cannot hold them (a gain of 0)."""
-    from .api import apply_gains
-    from .results import write_text
-    from .scenario import scenario_to_dict, to_toml
+    """``out/tuned.toml`` (api.write_tuned); None, with a warning line, when a scenario file
+    cannot hold the gains (a gain of 0)."""
+    from .api import write_tuned
 
     try:
-        tuned = apply_gains(sc, gains)
+        return write_tuned(out, sc, gains)
     except ConfigError as exc:
         con.warn(f"no tuned.toml: {_one_line(exc)}")
         return None
-    path = out / "tuned.toml"
-    write_text(path, to_toml(scenario_to_dict(tuned)))
-    return path
 
 
 def _cmd_tune(args, con: _Console, argv: list[str]) -> int:

@@ -127,7 +127,8 @@ def scenario_gain_set(sc: Scenario) -> GainSet:
     """The scenario's own gains (one entry per channel), labelled ``scenario``."""
     kind = sc.controller.kind
     section = "gains" if kind == "adaptive" else kind
-    return GainSet("scenario", _check_gains(section, sc.controller_gains()),
+    gains = sc.controller_gains()
+    return GainSet("scenario", _check_gains(section, gains) if gains else (),
                    source=f"{sc.name} [{section}]")
 
 
@@ -336,7 +337,10 @@ def _fly_chunk(task):
     S, R = _run(P, sim.dt_s, sim.ratio, sim.n_steps, n_rec, every, driver_of(sc))
     rec = None
     if recorded:
-        rec = {"t": R[0, :, K.R_T].copy(), "q": R[:, :, K.R_Y + 2:K.R_Y + 6].copy(),
+        # the record's times: those of any flight still flying (NaN after a divergence)
+        with np.errstate(all="ignore"):
+            t = np.fmax.reduce(R[:, :, K.R_T], axis=0)
+        rec = {"t": t, "q": R[:, :, K.R_Y + 2:K.R_Y + 6].copy(),
                "qd": R[:, :, K.R_QD:K.R_QD + 4].copy()}
     return S, rec
 

@@ -653,6 +653,9 @@ def plot_ecdf(study, metrics=_ECDF_METRICS, fig: Figure | None = None) -> Figure
     fig, axes = _grid(fig, 2, 2, figsize=(10.0, 7.0))
     n = study.n_samples
     for ax, (key, label, scale) in zip(axes, metrics, strict=False):
+        if key == "j" and label == _ECDF_METRICS[0][1]:
+            label = ("J, the paper's index (eq. 31)" if study.scenario.cost.form == "paper"
+                     else "J, the tracking index")
         for g in study.gain_sets:
             x = np.sort(np.asarray(study.tables[g.label][key], dtype=float) * scale)
             ax.step(x, np.arange(1, n + 1) / n, where="post", label=g.label)

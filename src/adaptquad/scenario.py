@@ -1386,6 +1386,8 @@ class Scenario:
         ['kd', 'ki', 'ko', 'kp']
         """
         kind = self.controller.kind
+        if kind == "openloop":
+            return {}  # a rotor-speed program, no gains
         return (self.gains if kind == "adaptive" else getattr(self, kind)).as_dict()
 
     def check_tuning(self) -> None:

@@ -926,10 +926,23 @@ def simulate_batch(P: np.ndarray, sc: Scenario, dt: float | None = None,
     >>> summary.cost.shape, bool(np.all(np.isfinite(summary.cost)))
     ((4,), True)
     """
+    from .errors import ConfigError
+
     sim = sc.simulation
     dt = sim.dt_s if dt is None else dt
     tc = sim.control_period_s if control_period is None else control_period
-    ratio = int(round(tc / dt))
+    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+        raise ConfigError("dt", dt, "must be a finite number > 0 [s]")
+    ratio = int(round(tc / dt)) if isinstance(tc, int | float) and math.isfinite(tc) else 0
+    if ratio < 1 or abs(ratio * dt - tc) > 1e-9 * tc:
+        raise ConfigError("control_period", tc, f"must be a whole multiple (>= 1) of the "
+                          f"integration step dt = {dt:g} s")
+    P = np.asarray(P, dtype=float)
+    width = build_params(sc, dt).shape[0]
+    if P.ndim != 2 or P.shape[1] != width:
+        raise ConfigError("P", f"shape {P.shape}", f"must be (n, {width}): rows of "
+                          f"build_params for this scenario (controller.kind = "
+                          f"{sc.controller.kind!r}, plant.dynamics = {sc.plant.dynamics!r})")
     n_steps = int(round(sim.duration_s / dt))
     S, _ = _run(P, dt, ratio, n_steps, 0, 1, driver_of(sc))
     return Summary(S)

@@ -31,9 +31,13 @@ it), ``GAINS`` (tunable gain name -> first of its four parameter columns), ``fil
 optionally, ``derive(P)`` (parameters computed from the tunable ones, after a tuner wrote them:
 the LQR's gain from its weights).
 
-Register it with :func:`register` (built-ins are registered here); ``[controller] kind = NAME``
-selects it; :func:`adaptquad.kernels.kernel` compiles a driver for it on first use. Nothing in
-the plant, the driver or the other controllers changes.
+Register it with :func:`register` (built-ins are registered here);
+:func:`adaptquad.kernels.kernel` compiles a driver for it on first use. A built-in also has a
+scenario section (``scenario.py``: ``CONTROLLER_KINDS``, ``CONTROLLER_GAINS``) and is selected by
+``[controller] kind = NAME``; a controller registered from outside the package is not known to
+scenarios, so its rows are built and flown through its driver directly
+(``examples/plot_custom_controller.py``). Nothing in the plant, the driver or the other
+controllers changes.
 """
 
 from __future__ import annotations
