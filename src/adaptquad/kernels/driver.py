@@ -133,10 +133,10 @@ def _lanes(B):
 
 
 @register_jitable(**_CONST)
-def _trig_lanes(B, ts, do_xy, do_ref):
+def _trig_lanes(B, ts, do_xy, do_ref, after_step_done):
     # a constant trip count here: the libm calls keep these loops scalar whatever the count
     for ln in range(W):
-        plant.trig(B, ln, do_xy)
+        plant.trig(B, ln, do_xy, after_step_done)
     if do_ref:
         for ln in range(W):
             reference.trig(B, ln, ts)
@@ -314,7 +314,7 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m
             for ln in range(W):
                 plant.schedule(B, ln, t)
         _prepare_lanes(B, t, dense)
-        _trig_lanes(B, t, any_xy, any_ref)
+        _trig_lanes(B, t, any_xy, any_ref, k > 0)  # (k > 0: after _combine_lanes' after_step)
         if k % ratio == 0:
             _ctrl_lanes(B, t, tc, dense)
             if n_rec < n_rec_cap and n_samples % record_every == 0:
@@ -337,14 +337,14 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m
         _deriv_lanes(B, dense, m1_used)
         _stage_lanes(B, h2, True)
         _stage_d(B, 1)
-        _trig_lanes(B, t + h2, any_xy, any_ref)
+        _trig_lanes(B, t + h2, any_xy, any_ref, False)
         _deriv_lanes(B, dense, m1_used)
         _stage_lanes(B, h2, False)
-        _trig_lanes(B, t + h2, any_xy, False)
+        _trig_lanes(B, t + h2, any_xy, False, False)
         _deriv_lanes(B, dense, m1_used)
         _stage_lanes(B, dt, False)
         _stage_d(B, 2)
-        _trig_lanes(B, t + dt, any_xy, any_ref)
+        _trig_lanes(B, t + dt, any_xy, any_ref, False)
         _deriv_lanes(B, dense, m1_used)
         _combine_lanes(B, h6, dense)
         k += 1
@@ -453,7 +453,7 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist):
             put(B, YT + i, ln, y[i])
         plant.hold(B, ln, a_true, u_app, jr_omega)
         disturbance.hold(B, ln, dist)
-    _trig_lanes(B, t, par(B, plant.P_XY_ON, 0) != 0.0, True)
+    _trig_lanes(B, t, par(B, plant.P_XY_ON, 0) != 0.0, True, False)
     _deriv_lanes(B, par(B, disturbance.P_OBS_BLOCK, 0) == 0.0, True)
     for i in range(N_Y):
         dy[i] = get(B, DY + i, 0)

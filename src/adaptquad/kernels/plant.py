@@ -275,8 +275,10 @@ def deriv(B, ln, dd0, dd1, dd2, dd3):
 
 
 @njit(**_INL)
-def trig(B, ln, do_xy):
-    """libm cos / sin of the stage input's angles (scalar: libm calls do not vectorise)."""
+def trig(B, ln, do_xy, after_step_done):
+    """libm cos / sin of the stage input's angles (scalar: libm calls do not vectorise).
+    ``after_step_done``: the stage input is the state :func:`after_step` just treated (the
+    first stage of a step after the first; unused here)."""
     y3 = get(B, YT + 3, ln)
     y4 = get(B, YT + 4, ln)
     put(B, _CPHI, ln, math.cos(y3))

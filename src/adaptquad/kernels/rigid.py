@@ -373,10 +373,20 @@ def deriv(B, ln, dd0, dd1, dd2, dd3):
 
 
 @njit(**_INL)
-def trig(B, ln, do_xy):
+def trig(B, ln, do_xy, after_step_done):
     """The stage input's Euler angles, their rates and their cosines and sines (every stage:
-    the rigid body always moves in x, y)."""
-    cphi, cth, sphi, sth, cpsi, spsi = _euler(B, ln, YT, get(B, Y + 5, ln))
+    the rigid body always moves in x, y). With ``after_step_done`` the stage input is the state
+    :func:`after_step` treated (then copied into YT): its rows and the trig scratch already
+    hold exactly these values (the same arithmetic on the same quaternion; psi's branch is the
+    one after_step chose), so nothing is recomputed."""
+    if after_step_done:
+        return
+    _stash_trig(B, ln, _euler(B, ln, YT, get(B, Y + 5, ln)))
+
+
+@njit(**_INL)
+def _stash_trig(B, ln, trig6):
+    cphi, cth, sphi, sth, cpsi, spsi = trig6
     put(B, _CPHI, ln, cphi)
     put(B, _CTH, ln, cth)
     put(B, _SPHI, ln, sphi)
@@ -387,7 +397,8 @@ def trig(B, ln, do_xy):
 
 @njit(**_INL)
 def after_step(B, ln):
-    """After each RK4 step: renormalise q; the Euler rows of the new state."""
+    """After each RK4 step: renormalise q; the Euler rows of the new state and their cosines
+    and sines (the next step's first stage uses them: :func:`trig`)."""
     qw = get(B, Y + Y_QUAT, ln)
     qx = get(B, Y + Y_QUAT + 1, ln)
     qy = get(B, Y + Y_QUAT + 2, ln)
@@ -397,7 +408,7 @@ def after_step(B, ln):
     put(B, Y + Y_QUAT + 1, ln, qx * n)
     put(B, Y + Y_QUAT + 2, ln, qy * n)
     put(B, Y + Y_QUAT + 3, ln, qz * n)
-    _euler(B, ln, Y, get(B, Y + 5, ln))
+    _stash_trig(B, ln, _euler(B, ln, Y, get(B, Y + 5, ln)))
 
 
 @njit(**_INL)
@@ -462,9 +473,11 @@ def _reset_ext(B, ln):
 
 @njit(**_INL)
 def reset(B, ln):
-    """Initial state (also the reset of a finished lane)."""
+    """Initial state (also the reset of a finished lane: its first stage reuses the trig, as
+    after a step, so the Euler rows and trig of the reset state are made here)."""
     _paper_reset(B, ln)
     _reset_ext(B, ln)
+    _stash_trig(B, ln, _euler(B, ln, Y, get(B, Y + 5, ln)))
 
 
 @njit(**_INL)
