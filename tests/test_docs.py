@@ -31,7 +31,9 @@ def test_docs_build(tmp_path):
     assert run.returncode == 0, run.stderr[-5000:]
     for page in ("index", "getting-started", "tutorial", "cli/simulate", "cli/tune",
                  "scenario-schema", "paper-deviations", "performance", "api/index",
-                 "api/generated/adaptquad.simulate", "auto_examples/index"):
+                 "api/generated/adaptquad.simulate", "api/modules",
+                 "api/generated/adaptquad.montecarlo.run_study",
+                 "api/generated/adaptquad.optimizers.CMAES", "auto_examples/index"):
         assert (out / f"{page}.html").is_file(), page
     # the CLI pages come from the parser itself, the examples with their figures
     assert "--sample" in (out / "cli/simulate.html").read_text(encoding="utf-8")
@@ -40,3 +42,8 @@ def test_docs_build(tmp_path):
     assert (out / "_images/sphx_glr_plot_first_flight_001.png").is_file()
     api = (out / "api/generated/adaptquad.simulate.html").read_text(encoding="utf-8")
     assert "Examples" in api and "Parameters" in api
+    # the study modules' page: the module adaptquad.montecarlo's members, not the function
+    run_study = (out / "api/generated/adaptquad.montecarlo.run_study.html").read_text(
+        encoding="utf-8")
+    assert 'id="adaptquad.montecarlo.run_study"' in run_study and "Returns" in run_study
+    assert "CHUNK" in (out / "api/modules.html").read_text(encoding="utf-8")

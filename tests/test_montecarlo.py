@@ -307,3 +307,11 @@ def test_cli_sample_needs_uncertainty(capsys, tmp_path):
     code, _, err = _cli(capsys, ["simulate", "sim3-uncertain", "--seed", "1", "--out",
                                  str(tmp_path / "o"), *FASTMC])
     assert code == 2 and "--seed" in err[0]
+
+
+def test_normal_of_zero_std_is_fixed():
+    """A normal of standard deviation 0 returns its mean: a fixed quantity (it took a Sobol
+    dimension and made draws_plant true, refusing observer.model = "true")."""
+    d = U.parse_dist("m", "normal(1, 0, 0.5, 1.5)")
+    assert d.is_fixed and np.all(d.ppf(np.array([0.01, 0.5, 0.99])) == 1.0)
+    assert not U.parse_dist("m", "normal(1, 0.1, 0.5, 1.5)").is_fixed

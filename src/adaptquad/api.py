@@ -66,7 +66,7 @@ def montecarlo(sc: Scenario, n_samples: int = 1000, *, gains=None, seed: int | N
         factors), the initial state and the disturbance's amplitude and phase; an empty
         section gives ``n_samples`` identical flights.
     n_samples : int, default 1000
-        Samples ``0 .. n_samples - 1`` (at most 10,000,000).
+        Samples ``0 .. n_samples - 1`` (at most 1,000,000).
     gains : dict or list, optional
         Gain sets flown beside the scenario's own gains: a dict ``label -> gains``, where
         ``gains`` is a dict of gain values (``{"lambda": 0.8, "gamma1": 0.3}``; a list of 4

@@ -23,6 +23,14 @@ settled, i.e. inside the scenario's settling band from their settling time to th
 never-settled output has settling time = the flight's duration (the paper's rule, eq. 29),
 so settling statistics are censored at the duration. CVaR95 is the mean of the worst
 ``ceil(0.05 n)`` values (the upper tail: larger is worse for every metric here).
+
+Constants: ``CHUNK = 512`` is the execution chunk, the flights of one kernel call (and one
+task of the executor, one checkpoint file in ``out_dir/chunks``); any multiple of 8 gives the
+same rows, so it changes no result.
+
+This module is reached with ``from adaptquad.montecarlo import ...`` (or
+``importlib.import_module("adaptquad.montecarlo")``): the attribute ``adaptquad.montecarlo`` of
+the package is the API's function :func:`adaptquad.montecarlo`, a wrapper of :func:`run_study`.
 """
 
 from __future__ import annotations
@@ -44,6 +52,7 @@ from .uncertainty import STREAM_STUDY, draw, sample_rows, value_columns
 __all__ = ["GainSet", "load_gain_set", "Study", "run_study", "summarise", "write_study", "combine",
            "wilson_interval", "cvar", "flight_table", "CHUNK"]
 
+#: Flights per kernel call (and per checkpoint file) of a study; changes no result.
 CHUNK = 512  # execution chunk (flights per kernel call); any multiple of 8 gives the same rows
 MAX_STUDY_SAMPLES = 1_000_000
 Z95 = 1.959963984540054
@@ -52,13 +61,49 @@ Z95 = 1.959963984540054
 # ------------------------------------------------------------------------------ gain sets
 @dataclass(frozen=True)
 class GainSet:
-    """A labelled set of gains: name (``lambda``, ``gamma1.phi``, ...) -> value."""
+    """A labelled set of gains flown in a study: name (``lambda``, ``gamma1.phi``, ...) -> value.
+
+    A study flies every gain set on the same samples (:func:`run_study`); a set replaces the
+    scenario's values of the gains it names (and of the design parameters ``observer.pole``,
+    ``observer.model``, ... it names) and keeps the others.
+
+    Parameters
+    ----------
+    label : str
+        The name of the set in the study's tables, summaries and figures.
+    gains : tuple of (str, float), default ()
+        ``(name, value)`` pairs: a controller gain for all four outputs (``"lambda"``) or one
+        output's (``"gamma1.phi"``), or a design parameter coded as the tuner codes it.
+    source : str, default ""
+        Where the gains come from (a file name, ``"python"``, ``"Table 2, row 1"``).
+
+    Attributes
+    ----------
+    label : str
+        As above.
+    gains : tuple of (str, float)
+        As above.
+    source : str
+        As above.
+
+    See Also
+    --------
+    load_gain_set : A gain set from a ``tune`` result.json or a TOML file.
+
+    Examples
+    --------
+    >>> from adaptquad.montecarlo import GainSet
+    >>> g = GainSet("slow", (("lambda", 0.4), ("gamma1.phi", 0.2)), source="python")
+    >>> g.label, g.as_dict()
+    ('slow', {'lambda': 0.4, 'gamma1.phi': 0.2})
+    """
 
     label: str
     gains: tuple = ()  # ((name, value), ...)
     source: str = ""
 
     def as_dict(self) -> dict[str, float]:
+        """The gains as a dict name -> value."""
         return dict(self.gains)
 
 
@@ -100,8 +145,44 @@ def _gain_value(field_name: str, k: str, x: Any) -> float:
 
 
 def load_gain_set(path: str | Path, label: str | None = None) -> GainSet:
-    """A gain set from a ``tune`` result.json (its chosen gains) or a TOML file of gains
-    (``lambda = 0.8`` ... at the top level or under ``[gains]``)."""
+    """A gain set from a ``tune`` result.json (its chosen gains) or a TOML file of gains.
+
+    What ``adaptquad montecarlo --gains FILE`` reads.
+
+    Parameters
+    ----------
+    path : str or path
+        A ``result.json`` of ``adaptquad tune`` (its ``chosen_gains``, else its
+        ``best_gains``), or a TOML file with ``lambda = 0.8`` ... at its top level or under
+        ``[gains]``. A value is a number, or a list of 4 (one per output z, phi, theta, psi).
+    label : str, optional
+        The set's label; default the folder's name for a ``result.json``, else the file's
+        stem.
+
+    Returns
+    -------
+    GainSet
+        One ``(name, value)`` pair per gain or per channel (a list of 4 becomes
+        ``gamma1.z``, ``gamma1.phi``, ...); ``source`` is the path.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``--gains``: no such file, a result.json without gains, an unknown gain name, or
+        a value that is not a finite number >= 0 (or a list of 4 of them).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from adaptquad.montecarlo import load_gain_set
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = Path(tmp) / "slow.toml"
+    ...     _ = path.write_text("[gains]\\nlambda = 0.4\\ngamma1 = [0.3, 0.3, 0.3, 0.2]\\n")
+    ...     g = load_gain_set(path)
+    >>> g.label, g.gains[:2], len(g.gains)
+    ('slow', (('lambda', 0.4), ('gamma1.z', 0.3)), 5)
+    """
     from .fileio import read_json, read_toml
 
     p = Path(path)
@@ -134,7 +215,34 @@ def scenario_gain_set(sc: Scenario) -> GainSet:
 
 # ------------------------------------------------------------------------------ statistics
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion (95 % by default)."""
+    """Wilson score interval for a binomial proportion (95 % by default).
+
+    The interval of a success rate in :func:`summarise`: unlike the normal approximation it
+    stays inside [0, 1] and is not empty at 0 or n successes (whose ends are exactly 0 and 1).
+
+    Parameters
+    ----------
+    successes : int
+        Number of successes, 0 <= successes <= n.
+    n : int
+        Number of trials.
+    z : float, default 1.959963984540054
+        The normal quantile of the confidence level (1.96: 95 %).
+
+    Returns
+    -------
+    tuple of (float, float)
+        ``(lo, hi)``, the interval of the proportion (fractions); ``(nan, nan)`` when
+        ``n <= 0``.
+
+    Examples
+    --------
+    >>> from adaptquad.montecarlo import wilson_interval
+    >>> [round(x, 3) for x in wilson_interval(8, 10)]
+    [0.49, 0.943]
+    >>> [round(x, 3) for x in wilson_interval(0, 10)]  # no success: [0, 0.28]
+    [0.0, 0.278]
+    """
     if n <= 0:
         return (math.nan, math.nan)
     p = successes / n
@@ -147,8 +255,37 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
 
 
 def cvar(x, alpha: float = 0.95, axis: int | None = None):
-    """Mean of the worst ``ceil((1 - alpha) n)`` values (upper tail) of ``x``: a float over all
-    of ``x``, or an array of them along ``axis``."""
+    """Conditional value at risk: the mean of the worst ``ceil((1 - alpha) n)`` values of ``x``.
+
+    The upper tail (larger is worse), at least one value: CVaR95 of 100 flights is the mean of
+    the 5 largest. The robust tuning's ``tuning.aggregate = "cvar"`` and the studies' CVaR95.
+
+    Parameters
+    ----------
+    x : array_like
+        The values (e.g. the index of n flights).
+    alpha : float, default 0.95
+        The level: the tail holds the worst fraction ``1 - alpha``.
+    axis : int, optional
+        The axis along which the n values lie; default: all of ``x`` flattened.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        A float when ``axis`` is None (NaN for an empty ``x``), else an array of ``x``'s shape
+        without ``axis``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from adaptquad.montecarlo import cvar
+    >>> cvar(np.arange(40.0))  # the mean of the largest 2 of 40
+    38.5
+    >>> cvar(np.arange(40.0).reshape(2, 20), axis=1).tolist()  # the largest 1 of 20
+    [19.0, 39.0]
+    >>> cvar([1.0, 2.0, 3.0, 4.0], alpha=0.5)
+    3.5
+    """
     x = np.asarray(x, dtype=float)
     x = x.ravel() if axis is None else np.moveaxis(x, axis, -1)
     n = x.shape[-1]
@@ -171,7 +308,39 @@ def _stats(x: np.ndarray, ids: np.ndarray) -> dict:
 # ------------------------------------------------------------------------------ metrics
 def flight_table(raw: np.ndarray, sc: Scenario, control_period: float | None = None
                  ) -> dict[str, np.ndarray]:
-    """Per-flight metrics from kernel summary rows (n, N_S): name -> array (n,)."""
+    """Per-flight metrics from kernel summary rows: the columns of a study's tables.
+
+    Parameters
+    ----------
+    raw : numpy.ndarray, shape (n, n_summary)
+        Kernel summary rows (:attr:`adaptquad.Summary.raw`) of flights of ``sc``.
+    sc : Scenario
+        The scenario flown (duration, settling band, cost form, vehicle).
+    control_period : float, optional
+        The flights' control period [s]; default ``sc.simulation.control_period_s``.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Each of shape (n,): ``"status_code"``, ``"t_end_s"`` [s], per output o
+        ``"settling_{o}_s"`` [s] (eq. 29), ``"settled_{o}"`` (bool), ``"rms_{o}"`` and
+        ``"max_abs_{o}"`` [m or rad], per rotor r ``"lrc_rotor{r}"`` [rad^2/s] and
+        ``"ivcl_rotor{r}"`` [rad], ``"sivcl"``, ``"sst"``, ``"slrs"``, ``"j_paper"`` (eq.
+        31), ``"index_track"``, ``"index_settle"``, ``"index_limits"``, ``"index_energy"``
+        (:func:`adaptquad.performance.tracking_index`), ``"j"`` (the scenario's index) and
+        ``"success"`` (bool: completed, every output settled); see :class:`Study`.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.montecarlo import flight_table
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> table = flight_table(aq.simulate(sc).summary.raw, sc)
+    >>> len(table), table["j"].shape, table["success"].tolist()
+    (36, (1,), [False])
+    >>> bool(table["j"][0] == table["j_paper"][0])  # sim3 uses the paper's J
+    True
+    """
     from .performance import settling_from_summary, tracking_index
 
     tc = sc.simulation.control_period_s if control_period is None else control_period
@@ -263,7 +432,8 @@ class Study:
         (r, m, 4) [m, rad], NaN after a flight's divergence (in ``"t"`` after sample 0's).
         Empty when ``record = 0``.
     stream : int
-        The sampling stream (0: studies and validation; 1: a tuner's training samples).
+        The sampling stream (0: studies; 1: a tuner's training samples; 2: its held-out
+        validation).
     n_samples : int
         n, the number of samples (property).
 
@@ -362,30 +532,66 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
               = None, stream: int = STREAM_STUDY) -> Study:
     """Fly ``n_samples`` samples of ``sc``'s uncertainty with each gain set.
 
+    The engine of :func:`adaptquad.montecarlo` (which takes gains as plain Python values):
+    samples ``0 .. n - 1`` are drawn by :func:`adaptquad.uncertainty.sample_rows` (sample
+    ``i`` is the same flight whatever ``n``, the chunking or the executor), every gain set
+    flies all of them (common random numbers) in chunks of ``CHUNK`` flights of the batch
+    kernel, and each flight's summary row becomes a row of the tables
+    (:func:`flight_table`).
+
     Parameters
     ----------
     sc : Scenario
         Its ``[uncertainty]`` section defines the samples (an empty section gives ``n``
         identical flights).
-    n_samples : int
-        Samples ``0 .. n_samples - 1``.
+    n_samples : int, default 1000
+        Samples ``0 .. n_samples - 1`` (1 to 1,000,000).
     seed : int, optional
-        Default: ``sc.uncertainty.seed``.
-    gain_sets : list of GainSet
-        Flown beside the scenario's own gains (labelled ``scenario``) unless
-        ``include_scenario`` is False.
-    record : int
-        The first ``record`` samples are recorded (decimated to ~400 points) for the envelopes.
-    workers, dask
-        Executor (see :func:`adaptquad.parallel.make_executor`); the default runs in this
-        process, the kernel using all numba threads.
-    out_dir : path, optional
+        The sampling seed; default ``sc.uncertainty.seed``.
+    gain_sets : list of GainSet, optional
+        Flown beside the scenario's own gains, in order.
+    include_scenario : bool, default True
+        Fly the scenario's own gains too, first, labelled ``"scenario"``.
+    record : int, default 200
+        The first ``record`` samples keep their outputs (decimated to about 400 points) for
+        the envelopes.
+    workers : int, optional
+        Worker processes (:func:`adaptquad.parallel.make_executor`); default: this process,
+        the kernel on all numba threads.
+    dask : str, optional
+        A Dask scheduler address instead of local workers.
+    out_dir : str or path, optional
         Checkpoint folder: finished chunks are kept in ``out_dir/chunks`` and reused on rerun.
     progress : callable, optional
-        ``progress(done, total)`` after each chunk.
-    stream : int
-        Sampling stream (0: studies; the tuner validates on stream 2, see
-        :mod:`adaptquad.robust`).
+        ``progress(done, total)`` in chunks, once before the first and after each chunk.
+    stream : int, default 0
+        Sampling stream (0: studies, :data:`adaptquad.uncertainty.STREAM_STUDY`; the robust
+        tuner validates on stream 2, see :mod:`adaptquad.robust`).
+
+    Returns
+    -------
+    Study
+        The per-flight tables of every gain set, the drawn values and the envelopes.
+
+    Raises
+    ------
+    ConfigError
+        ``--samples`` or ``--seed`` out of range, ``--gains`` when there is no gain set to
+        fly, two sets share a label, or a set names a gain the scenario's controller does not
+        have.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.montecarlo import GainSet, run_study
+    >>> sc = aq.load_scenario("sim3-uncertain", {"simulation.duration_s": 1.0})
+    >>> study = run_study(sc, 8, gain_sets=[GainSet("slow", (("lambda", 0.4),))], record=0)
+    >>> [g.label for g in study.gain_sets], study.tables["slow"]["j"].shape
+    (['scenario', 'slow'], (8,))
+    >>> again = run_study(sc, 3, include_scenario=False,
+    ...                   gain_sets=[GainSet("slow", (("lambda", 0.4),))], record=0)
+    >>> bool((again.tables["slow"]["j"] == study.tables["slow"]["j"][:3]).all())
+    True
     """
     from .parallel import make_executor
 
@@ -445,8 +651,39 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
 
 
 def combine(studies: dict[str, Study]) -> Study:
-    """One study of several configurations flown on the same samples (e.g. observer on / off),
-    each study's first gain set relabelled by its key, for side-by-side summaries and figures."""
+    """One study of several configurations flown on the same samples (e.g. observer on / off).
+
+    Each study's first gain set, relabelled by its key, becomes a gain set of the combined
+    study, for side-by-side summaries and figures (the robustness section of ``adaptquad
+    reproduce`` compares observer variants so). The first study gives the scenario, the drawn
+    values and the stream.
+
+    Parameters
+    ----------
+    studies : dict of str to Study
+        Label -> a study; all must share the seed and the sample ids.
+
+    Returns
+    -------
+    Study
+        One gain set per entry, in order, with its study's table, raw rows and envelopes.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``studies`` when two studies do not share the seed and the sample ids.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.montecarlo import combine, run_study
+    >>> sc = aq.load_scenario("sim3-uncertain", {"simulation.duration_s": 1.0})
+    >>> on = run_study(sc, 4, record=0)
+    >>> off = run_study(sc.replace(**{"observer.enabled": False}), 4, record=0)
+    >>> both = combine({"observer on": on, "observer off": off})
+    >>> [g.label for g in both.gain_sets], both.n_samples
+    (['observer on', 'observer off'], 4)
+    """
     first = next(iter(studies.values()))
     sets, tables, raws, envs = [], {}, {}, {}
     for label, st in studies.items():
@@ -614,8 +851,49 @@ def _csv_text(study: Study) -> str:
 
 def write_study(study: Study, out_dir: str | Path, *, command=None, started=None,
                 figures: bool = True) -> dict:
-    """samples.csv, summary.json, scenario.toml, provenance.json and the figures; returns the
-    summary."""
+    """Write a study's files into ``out_dir``, as ``adaptquad montecarlo`` does.
+
+    ``samples.csv`` (one row per gain set and sample: the drawn values with their units and
+    every metric of the tables), ``summary.json`` (:func:`summarise`), ``scenario.toml``
+    (the scenario flown), ``provenance.json`` (versions, command, seed, times, machine) and the
+    figures ``ecdf.png``, ``envelopes.png`` and ``sensitivity.png``.
+
+    Parameters
+    ----------
+    study : Study
+        A finished study.
+    out_dir : str or path
+        The folder (created if needed); files of the same names are replaced.
+    command : str or sequence of str, optional
+        The command line recorded in provenance.json; default ``sys.argv``.
+    started : str, optional
+        When the run started (ISO 8601) for provenance.json; default now.
+    figures : bool, default True
+        Draw and write the figures (matplotlib); a figure that has nothing to show (no
+        recorded samples, no drawn quantity) is left out.
+
+    Returns
+    -------
+    dict
+        The summary written to summary.json (:func:`summarise`), with ``"figures"``, the names
+        of the figures written, when ``figures`` is True.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import adaptquad as aq
+    >>> from adaptquad.montecarlo import write_study
+    >>> study = aq.montecarlo(aq.load_scenario("sim3-uncertain",
+    ...                                        {"simulation.duration_s": 1.0}), 4, record=0)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     summary = write_study(study, tmp, figures=False)
+    ...     files = sorted(p.name for p in Path(tmp).iterdir())
+    >>> files
+    ['provenance.json', 'samples.csv', 'scenario.toml', 'summary.json']
+    >>> summary["n_samples"]
+    4
+    """
     from .fileio import write_json
     from .results import provenance, write_text
 

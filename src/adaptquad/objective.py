@@ -29,7 +29,74 @@ from .simulate import build_params, controller_of, driver_of, kind_of, set_gains
 
 
 class ScenarioObjective:
-    """J(gains) for a scenario; callable as ``objective(X, pbest) -> costs`` (vectorised)."""
+    """The paper's tuning cost: gains -> the scenario's index of one flight each (eq. 31).
+
+    ``objective(X, pbest)`` flies one nominal flight of the scenario per row of ``X`` (the
+    searched gains in the order of ``names``), the whole batch in one kernel call at
+    ``tuning.dt_s`` with the scenario's control period, and returns each flight's index
+    (:func:`adaptquad.performance.scenario_index`). With early termination (module docstring;
+    ``cost.form = "paper"`` only) a flight whose lower bound of J reaches its particle's
+    personal best ``pbest`` is stopped and reports a value >= ``pbest``. Picklable: the
+    process and Dask executors run it in workers. The objective of :func:`tune_scenario` and
+    :func:`adaptquad.tuning.run_tuning`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario tuned (its ``[tuning]``, ``[cost]``, gains not searched).
+    names : sequence of str, optional
+        The searched gains, the columns of ``X``; default ``tuning.parameters``.
+    dt : float, optional
+        The integration step [s]; default ``tuning.dt_s`` (it must divide the control
+        period).
+    early_stop : bool, optional
+        Stop hopeless flights early; default ``tuning.early_stop`` (always off unless
+        ``cost.form = "paper"``).
+
+    Attributes
+    ----------
+    scenario : Scenario
+        As given.
+    names : tuple of str
+        The searched gains.
+    dt : float
+        The integration step [s].
+    early_stop : bool
+        Whether flights are stopped early.
+    ratio : int
+        Integration steps per control period.
+    n_steps : int
+        Integration steps per flight.
+    base : numpy.ndarray, shape (n_params,)
+        The scenario's kernel row the gains are written into.
+    n_evaluations : int
+        Flights flown so far.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``tuning.dt_s`` when ``dt`` does not divide the control period.
+
+    See Also
+    --------
+    adaptquad.robust.RobustObjective : The robust tuning's cost (K uncertain flights).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> from adaptquad.objective import ScenarioObjective
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> objective = ScenarioObjective(sc)  # tuning.parameters: lambda, gamma1, k_d
+    >>> X = np.array([[0.8193, 0.3193, 0.5686], [5.2, 0.05, 2.4]])
+    >>> J = objective(X)
+    >>> J.shape, objective.n_evaluations
+    ((2,), 2)
+    >>> bool(J[1] == aq.simulate(sc, gains={"lambda": 5.2, "gamma1": 0.05, "k_d": 2.4}).cost)
+    True
+    >>> objective.evaluate(X, pbest=np.array([np.inf, 1.0])).status  # hopeless: stopped
+    ['ok', 'stopped']
+    """
 
     def __init__(self, scenario: Scenario, names=None, dt: float | None = None,
                  early_stop: bool | None = None):
@@ -48,7 +115,8 @@ class ScenarioObjective:
         self.n_evaluations = 0
 
     def rows(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:
-        """Kernel parameter rows for the search vectors X (n, dim)."""
+        """Kernel parameter rows (n, n_params) for the search vectors ``X`` (n, dim), with the
+        early-stop thresholds ``pbest`` (n,) when early termination is on."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
         P = np.tile(self.base, (X.shape[0], 1))
         set_gains(P, self.names, X, kind=kind_of(self.scenario))
@@ -57,7 +125,8 @@ class ScenarioObjective:
         return P
 
     def evaluate(self, X: np.ndarray, pbest: np.ndarray | None = None):
-        """Run the flights; return the kernel's per-flight Summary."""
+        """Fly the rows of ``X`` (thresholds ``pbest``); return the kernel's
+        :class:`~adaptquad.Summary` of the n flights."""
         from .kernels import kernel
 
         P = self.rows(X, pbest)
@@ -181,10 +250,62 @@ def check_tuning_memory(sc: Scenario, workers: int | None = None,
 
 def tune_scenario(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None = None,
                   dask: str | None = None, progress=None, force: bool = False, warn=None):
-    """Tune a scenario's gains by the subregion PSO; resumable when ``out_dir`` is given.
+    """Tune a scenario's gains by the paper's subregion PSO; resumable when ``out_dir`` is given.
 
-    ``warn(line)`` receives a line for each group of checkpoints that cannot be trusted (they are
-    recomputed). The memory the run needs is checked first (ConfigError naming the field).
+    The paper's tuning of :func:`adaptquad.tune` (``tuning.method = "paper-pso"`` on a linear
+    scale): the box of ``tuning.parameters`` split into ``tuning.subregions ** d`` parts
+    (Remark 2), each searched by the PSO of eqs. 32-39 with ``tuning.particles`` particles and
+    ``tuning.iterations`` iterations, every candidate scored by one flight
+    (:class:`ScenarioObjective`, the index of eqs. 26-31). The memory the run needs is checked
+    first.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario tuned (its ``[tuning]``: parameters, lower, upper, subregions,
+        particles, iterations, w0, alpha, xi1, xi2, seed, dt_s, early_stop, chunk_size).
+    out_dir : str or path, optional
+        The run's folder (:func:`adaptquad.tuning.run_tuning`): ``spec.json``,
+        ``subregions/``, ``result.json``; a run of the same spec resumes from it. None keeps
+        everything in memory.
+    workers : int, optional
+        Worker processes (:func:`adaptquad.parallel.make_executor`); default this process.
+    dask : str, optional
+        A Dask scheduler address instead of local workers.
+    progress : callable, optional
+        ``progress(done, total)`` in subregions, after each finished one.
+    force : bool, default False
+        Replace a run of another spec found in ``out_dir`` instead of refusing.
+    warn : callable, optional
+        ``warn(line)`` receives a line for each group of checkpoints that cannot be trusted
+        (they are recomputed); default a :class:`~adaptquad.errors.AdaptquadWarning`.
+
+    Returns
+    -------
+    TuningResult
+        The global best (``best_gains``, ``best_cost``: the index, dimensionless) and every
+        subregion's PSO history; ``to_json_dict()`` is ``result.json``.
+
+    Raises
+    ------
+    ConfigError
+        A searched gain the controller does not have, a run that cannot fit in memory
+        (naming the field that dominates), ``tuning.dt_s`` that does not divide the control
+        period.
+    ResultExistsError
+        ``out_dir`` holds a run of another spec and ``force`` is False.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.objective import tune_scenario
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0,
+    ...     "tuning.subregions": 1, "tuning.particles": 4, "tuning.iterations": 2})
+    >>> result = tune_scenario(sc)
+    >>> result.n_evaluations, len(result.subregions), sorted(result.best_gains)
+    (12, 1, ['gamma1', 'k_d', 'lambda'])
+    >>> result.to_json_dict()["best_cost"] == aq.tune(sc)["best_cost"]
+    True
     """
     from .parallel import make_executor
     from .tuning import run_tuning

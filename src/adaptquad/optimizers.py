@@ -100,6 +100,9 @@ Budgets
     its points as the budget allows are evaluated, they count for the result's best, but the
     optimizer is not told (it keeps that generation pending), so every method is compared at
     exactly the same number of evaluations.
+
+Constants
+    ``METHODS``: method name -> optimizer class, the table above (``tuning.method``).
 """
 
 from __future__ import annotations
@@ -143,19 +146,38 @@ CHECKPOINT_VERSION = 1
 def seed_sequence(rng: Any, field: str = "rng") -> np.random.SeedSequence:
     """Normalise an explicit seed to a :class:`numpy.random.SeedSequence`.
 
+    Every optimizer's seed goes through it: no result depends on a global or time-based seed.
+
     Parameters
     ----------
     rng : int, SeedSequence or Generator
         An int >= 0 gives ``SeedSequence(rng)``; a SeedSequence is copied (it is never spawned
         from, so the caller's object is not modified); a Generator is advanced by one draw of
         four 64-bit words, which become the entropy.
-    field : str
+    field : str, default "rng"
         Field name used in the error message.
+
+    Returns
+    -------
+    numpy.random.SeedSequence
+        A new sequence (the caller's is not shared).
 
     Raises
     ------
     ConfigError
         For ``None`` or anything else: results must not depend on a global or time seed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from adaptquad.optimizers import seed_sequence
+    >>> ss = seed_sequence(np.random.SeedSequence(5, spawn_key=(1,)))
+    >>> ss.entropy, ss.spawn_key, seed_sequence(5).entropy
+    (5, (1,), 5)
+    >>> seed_sequence(None)
+    Traceback (most recent call last):
+        ...
+    adaptquad.errors.ConfigError: rng = None: an explicit seed is required: an int >= 0, ...
     """
     if isinstance(rng, np.random.SeedSequence):
         return np.random.SeedSequence(rng.entropy, spawn_key=rng.spawn_key)
@@ -232,8 +254,25 @@ def _choice_option(name: str, value: Any, allowed: tuple[str, ...]) -> str:
 class Optimizer:
     """Common ask/tell machinery: batch bookkeeping, best-so-far, history, checkpoints.
 
-    Subclasses implement ``_ask() -> (n, d) array`` and ``_tell(X, costs)``; ``X`` is the array
-    ``_ask`` returned and ``costs`` are already sanitised (non-finite -> ``+inf``).
+    The base class of every optimizer of :data:`METHODS` (module docstring): ``ask()`` returns
+    a generation of points of ``[0, 1]^d``, ``tell(costs)`` gives their costs back. It keeps
+    the best point so far, the told costs and a digest of every told generation (the
+    checkpoint). Subclasses implement ``_ask() -> (n, d) array`` and ``_tell(X, costs)``;
+    ``X`` is the array ``_ask`` returned and ``costs`` are already sanitised (non-finite ->
+    ``+inf``).
+
+    Parameters
+    ----------
+    dim : int
+        Dimension ``d`` of the unit cube.
+    rng : int, SeedSequence or Generator
+        Explicit seed (required; :func:`seed_sequence`).
+    popsize : int
+        Points per generation.
+    options : dict
+        The method's options, complete and normalised: ``normalise_options({**defaults,
+        **given})``. :func:`make_optimizer` builds it so (and checks the names), the way to
+        construct an optimizer.
 
     Attributes
     ----------
@@ -246,6 +285,37 @@ class Optimizer:
     history_of_costs : list of ndarray
         The told costs, one array per generation (sanitised). With the seed, method and
         options they determine the optimizer's state completely (see :meth:`checkpoint`).
+    best_position : numpy.ndarray or None
+        The best point so far, shape (d,) (property).
+    best_cost : float
+        Its cost (property).
+    n_evaluations, n_generations : int
+        Costs and generations told so far (properties).
+    done : bool
+        Whether the method's own termination has been reached (property).
+    stop_reason : str
+        Why it stopped (property).
+    pending : bool
+        Whether an asked generation waits for its costs (property).
+
+    See Also
+    --------
+    make_optimizer : Build one by name.
+    run_optimizer : The ask/tell loop under a budget.
+
+    Examples
+    --------
+    The protocol: ask for a generation, evaluate it in one batch, tell the costs.
+
+    >>> from adaptquad.optimizers import make_optimizer
+    >>> opt = make_optimizer("spso", 3, rng=0)
+    >>> while opt.n_evaluations < 160:
+    ...     U = opt.ask()  # (16, 3) points of the unit cube
+    ...     opt.tell(((U - 0.3) ** 2).sum(axis=1))
+    >>> opt.n_generations, opt.n_evaluations, opt.pending, opt.best_position.shape
+    (10, 160, False, (3,))
+    >>> bool(opt.best_cost < 0.01)
+    True
     """
 
     method: ClassVar[str] = ""
@@ -271,10 +341,23 @@ class Optimizer:
 
         Calling ``ask`` again before :meth:`tell` returns the same points.
 
+        Returns
+        -------
+        numpy.ndarray, shape (n, dim)
+            A copy of the points; n is the generation's size (:attr:`popsize`).
+
         Raises
         ------
         RuntimeError
             If the optimizer is :attr:`done`.
+
+        Examples
+        --------
+        >>> from adaptquad.optimizers import make_optimizer
+        >>> opt = make_optimizer("random", 2, rng=0, popsize=8)
+        >>> U = opt.ask()
+        >>> U.shape, bool((opt.ask() == U).all()), opt.pending  # the same until told
+        ((8, 2), True, True)
         """
         if self._pending is None:
             if self.done:
@@ -299,12 +382,27 @@ class Optimizer:
         costs : array_like (n,)
             One cost per row of the last ``ask``; ``nan`` and ``+-inf`` are stored as ``+inf``.
 
+        Returns
+        -------
+        None
+            The optimizer's state advances (its best, history and the method's state).
+
         Raises
         ------
         RuntimeError
             Without a pending ``ask``.
         ConfigError
             ``costs`` unless it holds exactly one number per asked point.
+
+        Examples
+        --------
+        >>> import math
+        >>> from adaptquad.optimizers import make_optimizer
+        >>> opt = make_optimizer("cmaes", 2, rng=0)
+        >>> U = opt.ask()
+        >>> opt.tell([math.nan] + [1.0] * (len(U) - 1))  # a failed evaluation: +inf
+        >>> opt.history_of_costs[0][:2].tolist(), opt.best_cost, opt.n_evaluations
+        ([inf, 1.0], 1.0, 6)
         """
         if self._pending is None:
             raise RuntimeError("tell() without a pending ask()")
@@ -379,6 +477,25 @@ class Optimizer:
         costs (``inf`` stored as ``None``), plus a digest of every told generation so that the
         replay can check it proposes the same points. A pending ``ask`` is not stored: the
         restored optimizer proposes the same generation again.
+
+        Returns
+        -------
+        dict
+            Keys ``"version"``, ``"method"``, ``"dim"``, ``"seed"``, ``"popsize"``,
+            ``"options"``, ``"costs"`` and ``"digests"``; plain JSON values.
+
+        Examples
+        --------
+        >>> import json
+        >>> from adaptquad.optimizers import make_optimizer, restore_optimizer
+        >>> opt = make_optimizer("de", 2, rng=0, popsize=8)
+        >>> for _ in range(3):
+        ...     U = opt.ask()
+        ...     opt.tell(((U - 0.3) ** 2).sum(axis=1))
+        >>> state = json.loads(json.dumps(opt.checkpoint()))
+        >>> again = restore_optimizer(state)  # replays the 3 told generations
+        >>> again.n_evaluations, bool((again.ask() == opt.ask()).all())
+        (24, True)
         """
         return {
             "version": CHECKPOINT_VERSION,
@@ -406,7 +523,41 @@ class PaperPSO(Optimizer):
 
     Options: ``w0`` (1.0), ``alpha`` (0.99), ``xi1`` (2.0), ``xi2`` (2.0), ``max_iter`` (100, or
     ``None`` for no limit). Population: 8 particles. ``done`` once ``max_iter`` iterations after
-    the initial population have been told (8 + 100 * 8 = 808 evaluations by default).
+    the initial population have been told (8 + 100 * 8 = 808 evaluations by default). The
+    swarm draws from ``default_rng(seed_sequence(rng))``: ``rng=5`` draws exactly what
+    ``ParticleSwarm(zeros(d), ones(d), rng=numpy.random.default_rng(SeedSequence(5)))`` draws.
+
+    Parameters
+    ----------
+    dim : int
+        Dimension ``d`` of the unit cube.
+    rng : int, SeedSequence or Generator
+        Explicit seed (required; :func:`seed_sequence`).
+    popsize : int
+        Points per generation (particles).
+    options : dict
+        The method's options, complete and normalised: ``normalise_options({**defaults,
+        **given})``. :func:`make_optimizer` builds it so (and checks the names), the way to
+        construct an optimizer.
+
+    Attributes
+    ----------
+    swarm : ParticleSwarm
+        The paper's swarm in the unit cube (eqs. 32-39).
+    defaults : dict
+        The options' defaults (class attribute).
+    method, dim, popsize, history_of_costs
+        As in :class:`Optimizer`.
+
+    Examples
+    --------
+    >>> from adaptquad.optimizers import make_optimizer
+    >>> opt = make_optimizer("paper-pso", 2, rng=5, max_iter=3)
+    >>> while not opt.done:
+    ...     U = opt.ask()
+    ...     opt.tell(((U - 0.3) ** 2).sum(axis=1))
+    >>> opt.n_evaluations, opt.stop_reason  # 8 + 3 x 8
+    (32, 'max_iter = 3 iterations reached')
     """
 
     method = "paper-pso"
@@ -425,6 +576,8 @@ class PaperPSO(Optimizer):
 
     @classmethod
     def normalise_options(cls, o: dict[str, Any]) -> dict[str, Any]:
+        """Check the complete options ``o`` (defaults merged in) and return them as plain,
+        JSON-ready values (ConfigError naming ``tuning.<option>`` for a bad one)."""
         return {
             "w0": _real_option("tuning.w0", o["w0"]),
             "alpha": _real_option("tuning.alpha", o["alpha"]),
@@ -490,6 +643,45 @@ class StandardPSO(Optimizer):
     "ring"). Default population: ``10 + 2 sqrt(d)`` (SPSO 2007's rule, 13-17 for d = 3-12)
     rounded up to a multiple of 8, the flight kernel's lane block: 16 for d <= 10 and 24 for
     d = 11-12. No termination of its own.
+
+    Parameters
+    ----------
+    dim : int
+        Dimension ``d`` of the unit cube.
+    rng : int, SeedSequence or Generator
+        Explicit seed (required; :func:`seed_sequence`).
+    popsize : int
+        Points per generation (particles).
+    options : dict
+        The method's options, complete and normalised: ``normalise_options({**defaults,
+        **given})``. :func:`make_optimizer` builds it so (and checks the names), the way to
+        construct an optimizer.
+
+    Attributes
+    ----------
+    positions, velocities : numpy.ndarray, shape (popsize, dim)
+        The particles' current positions (the last generation asked) and velocities.
+    personal_best_position : numpy.ndarray, shape (popsize, dim)
+        Each particle's best point.
+    personal_best_cost : numpy.ndarray, shape (popsize,)
+        Its cost (``inf`` before the first ``tell``).
+    rng : numpy.random.Generator
+        The swarm's generator.
+    defaults : dict
+        The options' defaults (class attribute).
+    method, dim, popsize, history_of_costs
+        As in :class:`Optimizer`.
+
+    Examples
+    --------
+    >>> from adaptquad.optimizers import make_optimizer
+    >>> opt = make_optimizer("spso", 3, rng=0, topology="ring")
+    >>> opt.popsize, type(opt).default_popsize(12)
+    (16, 24)
+    >>> U = opt.ask()
+    >>> opt.tell(((U - 0.3) ** 2).sum(axis=1))
+    >>> opt.personal_best_cost.shape, bool((opt.ask() >= 0).all() & (opt.ask() <= 1).all())
+    ((16,), True)
     """
 
     method = "spso"
@@ -507,6 +699,8 @@ class StandardPSO(Optimizer):
 
     @classmethod
     def normalise_options(cls, o: dict[str, Any]) -> dict[str, Any]:
+        """Check the complete options ``o`` (defaults merged in) and return them as plain,
+        JSON-ready values (ConfigError naming ``tuning.<option>`` for a bad one)."""
         return {
             "w": _real_option("tuning.w", o["w"], low=0.0, high=1.0),
             "c1": _real_option("tuning.c1", o["c1"], low=0.0),
@@ -607,7 +801,7 @@ class CMAES(Optimizer):
     ``tests/test_optimizers.py`` (d = 3, seeds 0-19) IPOP found the global basin in 14 of 20
     runs at 6,000 evaluations against 8 for BIPOP (17 and 17 at 15,000), whose small-population
     runs spend the budget on local searches; on the unimodal tests the first run decides and the
-    two are equal. The item-7 study of issue 10 should confirm this on the tuning problem.
+    two are equal. docs/tuning.md compares the methods on the tuning problem itself.
 
     Options: ``sigma0`` (0.3), ``x0`` (``None``: uniform in the cube; the first run only),
     ``restarts`` ("ipop"), ``max_restarts`` (9, counting IPOP / large runs), ``incpopsize``
@@ -615,11 +809,47 @@ class CMAES(Optimizer):
     options set here -- bounds, seed, popsize, verbosity, logging -- cannot be overridden).
     Default initial population: cma's ``4 + floor(3 ln d)``.
 
+    Parameters
+    ----------
+    dim : int
+        Dimension ``d`` of the unit cube.
+    rng : int, SeedSequence or Generator
+        Explicit seed (required; :func:`seed_sequence`).
+    popsize : int
+        Points per generation of the first run (``popsize0``).
+    options : dict
+        The method's options, complete and normalised: ``normalise_options({**defaults,
+        **given})``. :func:`make_optimizer` builds it so (and checks the names), the way to
+        construct an optimizer.
+
     Attributes
     ----------
     runs : list of dict
         One entry per finished run: ``kind``, ``popsize``, ``sigma0``, ``evaluations``,
         ``best_cost``, ``stop`` (cma's termination dict, as strings).
+    es : cma.CMAEvolutionStrategy
+        The current run's evolution strategy.
+    popsize0 : int
+        The first run's population.
+    defaults : dict
+        The options' defaults (class attribute).
+    method, dim, popsize, history_of_costs
+        As in :class:`Optimizer`.
+
+    Raises
+    ------
+    ConfigError
+        ``tuning.dim`` for d < 2, ``tuning.x0`` for an ``x0`` outside the cube.
+
+    Examples
+    --------
+    >>> from adaptquad.optimizers import make_optimizer, run_optimizer
+    >>> opt = make_optimizer("cmaes", 2, rng=1, max_restarts=1)
+    >>> res = run_optimizer(opt, lambda U: ((U - 0.3) ** 2).sum(axis=1), 5000)
+    >>> res.message, [run["kind"] for run in opt.runs]
+    ('optimizer stopped: max_restarts = 1 restarts done', ['first', 'large'])
+    >>> opt.runs[0]["popsize"], opt.runs[1]["popsize"], bool(res.fun < 1e-8)  # IPOP: x 2
+    (6, 12, True)
     """
 
     method = "cmaes"
@@ -640,6 +870,8 @@ class CMAES(Optimizer):
 
     @classmethod
     def normalise_options(cls, o: dict[str, Any]) -> dict[str, Any]:
+        """Check the complete options ``o`` (defaults merged in) and return them as plain,
+        JSON-ready values (ConfigError naming ``tuning.<option>`` for a bad one)."""
         x0 = o["x0"]
         if x0 is not None:
             try:
@@ -819,6 +1051,40 @@ class DifferentialEvolution(Optimizer):
 
     Pickling stores :meth:`checkpoint` (the solver holds a closure that cannot be pickled);
     unpickling rebuilds the optimizer from the seed and replays the told costs.
+
+    Parameters
+    ----------
+    dim : int
+        Dimension ``d`` of the unit cube.
+    rng : int, SeedSequence or Generator
+        Explicit seed (required; :func:`seed_sequence`).
+    popsize : int
+        Points per generation (rounded up to a power of two).
+    options : dict
+        The method's options, complete and normalised: ``normalise_options({**defaults,
+        **given})``. :func:`make_optimizer` builds it so (and checks the names), the way to
+        construct an optimizer.
+
+    Attributes
+    ----------
+    solver : scipy.optimize._differentialevolution.DifferentialEvolutionSolver
+        The underlying SciPy solver (property).
+    defaults : dict
+        The options' defaults (class attribute).
+    method, dim, popsize, history_of_costs
+        As in :class:`Optimizer`.
+
+    Examples
+    --------
+    >>> from adaptquad.optimizers import make_optimizer
+    >>> opt = make_optimizer("de", 2, rng=0, popsize=10)
+    >>> opt.popsize  # a power of two
+    16
+    >>> while not opt.done:
+    ...     U = opt.ask()
+    ...     opt.tell(((U - 0.3) ** 2).sum(axis=1))
+    >>> opt.stop_reason.startswith("converged"), opt.solver.population.shape
+    (True, (16, 2))
     """
 
     method = "de"
@@ -837,6 +1103,8 @@ class DifferentialEvolution(Optimizer):
 
     @classmethod
     def normalise_options(cls, o: dict[str, Any]) -> dict[str, Any]:
+        """Check the complete options ``o`` (defaults merged in) and return them as plain,
+        JSON-ready values (ConfigError naming ``tuning.<option>`` for a bad one)."""
         from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
 
         strategies = sorted(getattr(DifferentialEvolutionSolver, "_binomial", {})) + sorted(
@@ -948,6 +1216,35 @@ class RandomSearch(Optimizer):
     in consecutive batches (the balance properties hold for totals that are powers of two, so
     the default batch is 64); ``sampler="uniform"``: ``rng.random((n, d))``. Over a log-scaled
     :class:`~adaptquad.space.SearchSpace` either is log-uniform in the gains. No termination.
+
+    Parameters
+    ----------
+    dim : int
+        Dimension ``d`` of the unit cube.
+    rng : int, SeedSequence or Generator
+        Explicit seed (required; :func:`seed_sequence`).
+    popsize : int
+        Points per generation (default 64).
+    options : dict
+        The method's options, complete and normalised: ``normalise_options({**defaults,
+        **given})``. :func:`make_optimizer` builds it so (and checks the names), the way to
+        construct an optimizer.
+
+    Attributes
+    ----------
+    defaults : dict
+        The options' defaults (class attribute).
+    method, dim, popsize, history_of_costs
+        As in :class:`Optimizer`.
+
+    Examples
+    --------
+    >>> from adaptquad.optimizers import make_optimizer
+    >>> opt = make_optimizer("random", 2, rng=0, popsize=8)
+    >>> U = opt.ask()
+    >>> opt.tell(((U - 0.3) ** 2).sum(axis=1))
+    >>> opt.ask().shape, bool((opt.ask() != U).any())  # the next 8 Sobol points
+    ((8, 2), True)
     """
 
     method = "random"
@@ -960,6 +1257,8 @@ class RandomSearch(Optimizer):
 
     @classmethod
     def normalise_options(cls, o: dict[str, Any]) -> dict[str, Any]:
+        """Check the complete options ``o`` (defaults merged in) and return them as plain,
+        JSON-ready values (ConfigError naming ``tuning.<option>`` for a bad one)."""
         return {"sampler": _choice_option("tuning.sampler", o["sampler"], ("sobol", "uniform"))}
 
     def __init__(self, dim: int, *, rng: Any, popsize: int, options: dict[str, Any]):
@@ -988,6 +1287,7 @@ class RandomSearch(Optimizer):
 
 
 # ----------------------------------------------------------------------------- factory
+#: method name -> optimizer class (``tuning.method``).
 METHODS: dict[str, type[Optimizer]] = {
     "paper-pso": PaperPSO,
     "spso": StandardPSO,
@@ -1021,6 +1321,7 @@ def make_optimizer(
     Returns
     -------
     Optimizer
+        An instance of ``METHODS[method]``, nothing asked yet.
 
     Raises
     ------
@@ -1028,6 +1329,17 @@ def make_optimizer(
         ``tuning.method`` for an unknown method, ``tuning.dim``, ``tuning.popsize``,
         ``tuning.options`` for an option the method does not have, ``tuning.<option>`` for a bad
         option value, ``rng`` for a missing seed.
+
+    Examples
+    --------
+    >>> from adaptquad.optimizers import make_optimizer
+    >>> opt = make_optimizer("cmaes", 3, rng=0, sigma0=0.2)
+    >>> type(opt).__name__, opt.popsize, opt.ask().shape  # cma's 4 + floor(3 ln 3)
+    ('CMAES', 7, (7, 3))
+    >>> make_optimizer("spso", 2, rng=0, sigma0=0.2)
+    Traceback (most recent call last):
+        ...
+    adaptquad.errors.ConfigError: tuning.options = ['sigma0']: not options of method 'spso'; ...
     """
     if method not in METHODS:
         raise ConfigError("tuning.method", method, f"must be one of {list(METHODS)}")
@@ -1068,6 +1380,20 @@ def restore_optimizer(state: Mapping[str, Any], *, verify: bool = True) -> Optim
     RuntimeError
         If a replayed generation differs from the one originally asked (another library version
         or platform would continue differently).
+
+    Examples
+    --------
+    >>> import json
+    >>> from adaptquad.optimizers import make_optimizer, restore_optimizer
+    >>> opt = make_optimizer("spso", 2, rng=3)
+    >>> for _ in range(4):
+    ...     U = opt.ask()
+    ...     opt.tell(((U - 0.3) ** 2).sum(axis=1))
+    >>> again = restore_optimizer(json.loads(json.dumps(opt.checkpoint())))
+    >>> again.n_generations, again.best_cost == opt.best_cost
+    (4, True)
+    >>> bool((again.ask() == opt.ask()).all())  # it continues as the original would
+    True
     """
     try:
         if state["version"] != CHECKPOINT_VERSION:
@@ -1135,6 +1461,22 @@ def run_optimizer(
         generations), ``history_nfev`` and ``history_best`` (best-so-far after every
         generation, from the optimizer's first one), ``message``, ``success`` (a finite cost
         was found), ``method``, ``stop_reason``.
+
+    Raises
+    ------
+    ConfigError
+        ``tuning.budget`` unless it is an integer >= 1; ``costs`` when ``f`` does not return
+        one cost per point.
+
+    Examples
+    --------
+    >>> from adaptquad.optimizers import make_optimizer, run_optimizer
+    >>> opt = make_optimizer("de", 3, rng=0)  # 32 points per generation
+    >>> res = run_optimizer(opt, lambda U: ((U - 0.3) ** 2).sum(axis=1), 200)
+    >>> res.nfev, res.nit, opt.n_evaluations  # 6 told generations + 8 points of the 7th
+    (200, 6, 192)
+    >>> res.history_nfev.tolist()[-2:], res.message
+    ([192, 200], 'budget of 200 evaluations spent')
     """
     budget = _int_option("tuning.budget", budget, 1)
     message = f"budget of {budget} evaluations spent"
@@ -1219,6 +1561,18 @@ def minimize(
     scipy.optimize.OptimizeResult
         As :func:`run_optimizer`, with ``x`` in gains, ``x_unit`` in the cube and ``gains``
         (``{name: value}``) added, and ``optimizer`` (for checkpoints or continuing).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from adaptquad.optimizers import minimize
+    >>> from adaptquad.space import SearchSpace
+    >>> space = SearchSpace(["lambda", "k_d"], [0.1, 0.1], [10.0, 10.0], scale="log")
+    >>> res = minimize(lambda X: (np.log10(X) ** 2).sum(axis=1), space, "cmaes", 400, rng=0)
+    >>> {k: round(v, 3) for k, v in res.gains.items()}, res.nfev  # the optimum: 1, 1
+    ({'lambda': 1.0, 'k_d': 1.0}, 400)
+    >>> res.x_unit.round(3).tolist()  # the middle of the log-scaled box
+    [0.5, 0.5]
     """
     opt = make_optimizer(method, space.dim, rng=rng, popsize=popsize, **options)
     res = run_optimizer(opt, lambda U: f(space.to_gains(U)), budget, truncate=truncate)

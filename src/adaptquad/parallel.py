@@ -66,7 +66,30 @@ __all__ = [
 
 
 def numba_threads_per_worker(workers: int) -> int:
-    """Numba threads each of ``workers`` processes should use: ``max(1, cpu_count // workers)``."""
+    """Numba threads each of ``workers`` processes should use: ``max(1, cpu_count // workers)``.
+
+    The share of the machine's cores that keeps ``workers`` processes from oversubscribing it
+    (each runs the flight kernel on its numba threads).
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes (values below 1 count as 1).
+
+    Returns
+    -------
+    int
+        Threads per worker, >= 1.
+
+    Examples
+    --------
+    >>> import os
+    >>> from adaptquad.parallel import numba_threads_per_worker
+    >>> numba_threads_per_worker(1) == (os.cpu_count() or 1)
+    True
+    >>> numba_threads_per_worker(1000 * (os.cpu_count() or 1))
+    1
+    """
     return max(1, (os.cpu_count() or 1) // max(1, workers))
 
 
@@ -180,7 +203,32 @@ def _unwrap(result: Any) -> Any:
 
 
 class Executor:
-    """Base class: a context manager with :meth:`map_unordered` and :meth:`close`."""
+    """Base class of the executors: a context manager with :meth:`map_unordered` and :meth:`close`.
+
+    An executor runs independent, pure tasks (module docstring); leaving its ``with`` block
+    closes it (and cancels what is still running). Subclasses implement
+    :meth:`map_unordered`; :func:`make_executor` picks one.
+
+    Methods
+    -------
+    map_unordered(fn, tasks)
+        Run ``fn(task)`` for every task; yield ``(index, result)`` as each completes.
+    close()
+        Release the executor's resources.
+
+    See Also
+    --------
+    SerialExecutor, ProcessExecutor, DaskExecutor
+
+    Examples
+    --------
+    >>> from adaptquad.parallel import Executor, SerialExecutor
+    >>> issubclass(SerialExecutor, Executor)
+    True
+    >>> with SerialExecutor() as ex:
+    ...     list(ex.map_unordered(str, [1, 2]))
+    [(0, '1'), (1, '2')]
+    """
 
     def map_unordered(
         self, fn: Callable[[Any], Any], tasks: Iterable[Any]
@@ -188,6 +236,28 @@ class Executor:
         """Run ``fn(task)`` for every task; yield ``(index, result)`` as each completes.
 
         An exception raised by a task is re-raised in the caller (remaining tasks are cancelled).
+
+        Parameters
+        ----------
+        fn : callable
+            ``fn(task) -> result``; picklable (a top-level function) for the process and Dask
+            executors.
+        tasks : iterable
+            The tasks (picklable for the process and Dask executors).
+
+        Yields
+        ------
+        index : int
+            The task's position in ``tasks``.
+        result : object
+            ``fn(tasks[index])``.
+
+        Examples
+        --------
+        >>> from adaptquad.parallel import SerialExecutor
+        >>> with SerialExecutor() as ex:
+        ...     sorted(ex.map_unordered(abs, [-3, 1, -2]))
+        [(0, 3), (1, 1), (2, 2)]
         """
         raise NotImplementedError
 
@@ -202,11 +272,30 @@ class Executor:
 
 
 class SerialExecutor(Executor):
-    """Run the tasks one after the other in this process, in order."""
+    """Run the tasks one after the other in this process, in order.
+
+    The default executor (``workers`` None, 0 or 1): nothing is pickled, so objectives may be
+    lambdas or defined anywhere; the flight kernel still runs on every numba thread.
+
+    Methods
+    -------
+    map_unordered(fn, tasks)
+        Yield ``(i, fn(tasks[i]))`` for i = 0, 1, ..., in order.
+    close()
+        Nothing to release.
+
+    Examples
+    --------
+    >>> from adaptquad.parallel import SerialExecutor
+    >>> with SerialExecutor() as ex:
+    ...     list(ex.map_unordered(lambda x: x * x, [1, 2, 3]))
+    [(0, 1), (1, 4), (2, 9)]
+    """
 
     def map_unordered(
         self, fn: Callable[[Any], Any], tasks: Iterable[Any]
     ) -> Iterator[tuple[int, Any]]:
+        """Run ``fn(task)`` for every task, in order; yield ``(index, result)``."""
         for i, task in enumerate(tasks):
             yield i, fn(task)
 
@@ -337,7 +426,33 @@ class ProcessExecutor(Executor):
 
     Each worker sets ``NUMBA_NUM_THREADS = max(1, cpu_count // workers)`` before numba is
     imported in it, and ignores SIGINT (the parent handles Ctrl-C and terminates the workers).
-    The pool is created on first use and reused until :meth:`close`.
+    The pool is created on first use and reused until :meth:`close`; it never starts more
+    processes than a call has tasks. Workers die with this process (module docstring).
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes (>= 1).
+
+    Attributes
+    ----------
+    workers : int
+        As given.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``workers`` unless it is an integer >= 1.
+    WorkerStartError
+        From :meth:`map_unordered`: the workers could not start (a script without a
+        ``__main__`` guard whose tasks refer to it), or a worker died.
+
+    Examples
+    --------
+    >>> from adaptquad.parallel import ProcessExecutor
+    >>> with ProcessExecutor(2) as ex:  # results come as tasks finish: sort them
+    ...     sorted(ex.map_unordered(abs, [-1, -2, 3]))
+    [(0, 1), (1, 2), (2, 3)]
     """
 
     def __init__(self, workers: int):
@@ -377,6 +492,8 @@ class ProcessExecutor(Executor):
     def map_unordered(
         self, fn: Callable[[Any], Any], tasks: Iterable[Any]
     ) -> Iterator[tuple[int, Any]]:
+        """Run ``fn(task)`` for every task in the pool; yield ``(index, result)``
+        as each completes."""
         tasks = list(tasks)
         if not tasks:
             return
@@ -428,6 +545,7 @@ class ProcessExecutor(Executor):
                 p.join(timeout=5)
 
     def close(self) -> None:
+        """Shut the pool down, waiting for its workers (idempotent)."""
         pool, self._pool = self._pool, None
         self._pool_size = 0
         if pool is not None:
@@ -455,6 +573,29 @@ class DaskExecutor(Executor):
     client : distributed.Client, optional
         An existing client, used as is and not closed. With neither, a local cluster is
         started (``distributed.Client()``) and closed on exit.
+
+    Attributes
+    ----------
+    address : str or None
+        As given.
+    client : distributed.Client
+        The client the tasks are submitted to (property).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``dask`` when both an address and a client are given, or when ``distributed``
+        is not installed (``pip install 'adaptquad[dask]'``).
+
+    Examples
+    --------
+    >>> from distributed import Client
+    >>> from adaptquad.parallel import DaskExecutor
+    >>> client = Client(processes=False, n_workers=1, dashboard_address=None)
+    >>> with DaskExecutor(client=client) as ex:
+    ...     sorted(ex.map_unordered(abs, [-1, -2, 3]))
+    [(0, 1), (1, 2), (2, 3)]
+    >>> client.close()
     """
 
     def __init__(self, address: str | None = None, client: Any = None):
@@ -471,6 +612,7 @@ class DaskExecutor(Executor):
 
     @property
     def client(self) -> Any:
+        """The ``distributed.Client`` the tasks are submitted to (None once closed)."""
         return self._client
 
     def __repr__(self) -> str:
@@ -479,6 +621,8 @@ class DaskExecutor(Executor):
     def map_unordered(
         self, fn: Callable[[Any], Any], tasks: Iterable[Any]
     ) -> Iterator[tuple[int, Any]]:
+        """Run ``fn(task)`` for every task on the cluster; yield ``(index, result)``
+        as each completes."""
         distributed = _import_distributed()
         client = self._client
         run = partial(_run_task, fn)
@@ -494,6 +638,7 @@ class DaskExecutor(Executor):
                 client.cancel(futures)
 
     def close(self) -> None:
+        """Close the client and the local cluster if this executor started them."""
         client, self._client = self._client, None
         if client is not None and self._owns_client:
             cluster = getattr(client, "cluster", None)
@@ -513,11 +658,35 @@ def _import_distributed() -> Any:
 
 
 def make_executor(workers: int | None = None, dask: str | None = None) -> Executor:
-    """Pick an executor.
+    """Pick an executor, as the ``--workers`` and ``--dask`` options of the CLI do.
 
     ``workers`` in (None, 0, 1) and no ``dask`` -> :class:`SerialExecutor`; ``workers > 1`` ->
     :class:`ProcessExecutor`; a Dask scheduler address -> :class:`DaskExecutor` (``workers``
     must then be None, 0 or 1: the cluster decides its own parallelism).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes (>= 0).
+    dask : str, optional
+        A Dask scheduler address such as ``"tcp://host:8786"`` (connected at once).
+
+    Returns
+    -------
+    Executor
+        A new executor; use it as a context manager.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``workers`` for a negative or non-integer count or one combined with ``dask``,
+        ``dask`` for an empty address or when ``distributed`` is not installed.
+
+    Examples
+    --------
+    >>> from adaptquad.parallel import make_executor
+    >>> make_executor(), make_executor(workers=1), make_executor(workers=4)
+    (SerialExecutor(), SerialExecutor(), ProcessExecutor(workers=4))
     """
     if workers is not None and (
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 0

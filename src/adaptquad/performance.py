@@ -7,12 +7,13 @@ sample is recorded, ``simulation.record_every = 1``), and it collects JSON-seria
 
 Rules (as in the kernel, ``kernels/index.py``):
 
-* IVCL_i (eqs. 26-28): left Riemann sum over control samples of |w_cmd,i - w_lim| wherever the
-  commanded speed lies outside [w_min, w_max], times the control period T_c. The commanded
-  speed is the signed square root of the allocation's squared speed, recorded as ``w_cmd``; the
-  violation is counted whether or not the limits are applied (``rotors.limits``).
+* IVCL_i (eqs. 26-28): left Riemann sum over control samples of abs(w_cmd,i - w_lim)
+  wherever the commanded speed lies outside [w_min, w_max], times the control period T_c. The
+  commanded speed is the signed square root of the allocation's squared speed, recorded as
+  ``w_cmd``; the violation is counted whether or not the limits are applied
+  (``rotors.limits``).
 * LRC_i (eq. 30, Table 2 "LRC"): sum of w_cmd,i^2 T_c.
-* settling time (eq. 29, :func:`settling_rule`): the last control sample time at which |e_i|
+* settling time (eq. 29, :func:`settling_rule`): the last control sample time at which abs(e_i)
   exceeds the band (:meth:`~adaptquad.scenario.Scenario.settling_tolerances`); 0 if it never
   does; the flight's duration if the error is outside the band at the last sample, and for a
   diverged flight. A flight stopped early by the tuner keeps its last exceedance time.
@@ -41,15 +42,51 @@ __all__ = ["settling_rule", "last_exceedance", "settling_time", "ivcl", "lrc", "
 # Low-level terms (plain arrays)
 # ------------------------------------------------------------------------------------------------
 def settling_rule(last_exceed, last_sample, status, duration):
-    """The settling rule (eq. 29), the one place it is written outside the kernel (whose
-    summary row applies the same rule; the tests check that they agree).
+    """The settling rule (eq. 29): settling times and settled flags from last exceedances.
 
-    From the time of the last control sample at which |e_i| exceeded the band
-    (``last_exceed``; < 0 or -inf if it never did), the time of the flight's last sample and
-    the flight's status: the settling time is that last exceedance (0 if none); the flight's
-    ``duration``, and not settled, if the error is outside the band at the last sample or the
-    flight diverged; a flight stopped early by the tuner keeps its last exceedance (settled
-    unknown: False). Arguments broadcast; returns (settling time, settled).
+    The one place the rule is written outside the kernel (whose summary row applies the same
+    rule; the tests check that they agree). The settling time of an output is the time of the
+    last control sample at which abs(e_i) exceeded its band (0 if it never did); it is the
+    flight's ``duration``, and the output is not settled, if the error is outside the band at
+    the last sample or the flight diverged; a flight stopped early by the tuner keeps its last
+    exceedance (settled unknown: False). All arguments broadcast against each other.
+
+    Parameters
+    ----------
+    last_exceed : array_like of float
+        Time of the last sample with abs(e_i) above the band [s]; < 0 or -inf if there is
+        none (as :func:`last_exceedance` returns it).
+    last_sample : float or array_like
+        Time of the flight's last control sample [s].
+    status : int or array_like of int
+        The kernel's status code of the flight (0 completed, 6 stopped early, anything else
+        diverged; see :class:`adaptquad.Summary`).
+    duration : float or array_like
+        The flight's planned duration T [s], the settling time of an unsettled output.
+
+    Returns
+    -------
+    settling : numpy.ndarray
+        Settling times [s], the broadcast shape of the arguments.
+    settled : numpy.ndarray of bool
+        Same shape: the flight completed and the output is inside its band at the last sample.
+
+    See Also
+    --------
+    settling_time : The rule applied to a recorded error signal.
+    settling_from_summary : The rule applied to kernel summary rows.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from adaptquad.performance import settling_rule
+    >>> # outputs that left the band last at 0.5 s, never, and at the last sample (0.999 s)
+    >>> settle, settled = settling_rule([0.5, -np.inf, 0.999], 0.999, 0, 1.0)
+    >>> settle.tolist(), settled.tolist()
+    ([0.5, 0.0, 1.0], [True, True, False])
+    >>> settle, settled = settling_rule(0.5, 0.999, 1, 1.0)  # a diverged flight
+    >>> float(settle), bool(settled)
+    (1.0, False)
     """
     last = np.asarray(last_exceed, dtype=float)
     status = np.asarray(status)
@@ -62,7 +99,34 @@ def settling_rule(last_exceed, last_sample, status, duration):
 
 
 def last_exceedance(t, e, tol) -> np.ndarray:
-    """Time of the last sample with |e| > tol along axis 0 (-inf where there is none)."""
+    """Time of the last sample at which abs(e) exceeds ``tol``, along axis 0.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Sample times [s], increasing.
+    e : array_like, shape (n,) or (n, k)
+        Errors at the samples (e.g. e = q - q_d of k outputs [m, rad]).
+    tol : float or array_like, shape (k,)
+        The band, in the units of ``e`` (one per column).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``e.shape[1:]``: the time [s] of the last sample with abs(e) > tol, -inf for a
+        column that never exceeds it (or when there are no samples).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from adaptquad.performance import last_exceedance
+    >>> t = np.array([0.0, 0.25, 0.5, 0.75])
+    >>> e = np.array([1.0, 0.5, 0.005, 0.001])
+    >>> float(last_exceedance(t, e, 0.01))
+    0.25
+    >>> last_exceedance(t, np.c_[e, 0 * e], 0.01).tolist()  # two columns
+    [0.25, -inf]
+    """
     t = np.asarray(t, dtype=float)
     out = np.abs(np.asarray(e, dtype=float)) > tol
     idx = out.shape[0] - 1 - np.argmax(out[::-1], axis=0) if out.shape[0] else 0
@@ -70,8 +134,41 @@ def last_exceedance(t, e, tol) -> np.ndarray:
 
 
 def settling_time(t, e, tol: float, duration: float) -> float:
-    """Settling time of one output of a completed flight (eq. 29, :func:`settling_rule`) from
-    samples ``t`` and errors ``e``."""
+    """Settling time of one output of a completed flight (eq. 29, :func:`settling_rule`).
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        The control samples' times [s].
+    e : array_like, shape (n,)
+        The output's error at those samples [m or rad].
+    tol : float
+        The settling band, in the units of ``e``.
+    duration : float
+        The flight's duration [s]: the settling time when the error is outside the band at the
+        last sample.
+
+    Returns
+    -------
+    float
+        The time [s] of the last sample at which abs(e) > tol, 0 if there is none, ``duration``
+        if it is the last sample.
+
+    Raises
+    ------
+    ValueError
+        Unless ``t`` and ``e`` are 1-D arrays of the same length.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from adaptquad.performance import settling_time
+    >>> t = np.array([0.0, 0.25, 0.5, 0.75])
+    >>> settling_time(t, [1.0, 0.5, 0.005, 0.001], 0.01, 1.0)
+    0.25
+    >>> settling_time(t, [1.0, 0.5, 0.005, 0.1], 0.01, 1.0)  # outside the band at the end
+    1.0
+    """
     t = np.asarray(t, dtype=float)
     e = np.asarray(e, dtype=float)
     if t.shape != e.shape or t.ndim != 1:
@@ -81,9 +178,36 @@ def settling_time(t, e, tol: float, duration: float) -> float:
 
 
 def ivcl(w_cmd, w_min: float, w_max: float, period: float) -> np.ndarray:
-    """IVCL per rotor (eqs. 26-28): sum of the limit violation |w - w_lim| times ``period``.
+    """IVCL per rotor (eqs. 26-28): the integral of the commanded speed's limit violation.
 
-    ``w_cmd`` (n,) or (n, 4) commanded speeds at the control samples [rad/s]; result [rad].
+    A left Riemann sum over the control samples of abs(w_cmd - w_lim) wherever the command
+    lies outside [w_min, w_max] (w_lim the limit it crosses), times the control period.
+
+    Parameters
+    ----------
+    w_cmd : array_like, shape (n,) or (n, 4)
+        Commanded rotor speeds at the control samples [rad/s].
+    w_min, w_max : float
+        The rotor speed limits [rad/s] (``vehicle.w_min``, ``vehicle.w_max``).
+    period : float
+        The time each sample stands for [s] (the control period T_c).
+
+    Returns
+    -------
+    numpy.ndarray
+        IVCL_i [rad]: shape (4,), one per rotor, for (n, 4) commands; a scalar for (n,).
+
+    See Also
+    --------
+    lrc : The rotor energy term.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from adaptquad.performance import ivcl
+    >>> w = np.array([[100.0, 500.0], [700.0, 300.0]])  # 2 samples of 2 rotors [rad/s]
+    >>> ivcl(w, 200.0, 600.0, 0.001).round(6).tolist()  # (100 below + 100 above) x 1 ms
+    [0.2, 0.0]
     """
     w = np.asarray(w_cmd, dtype=float)
     over = np.where(w > w_max, w - w_max, 0.0)
@@ -92,13 +216,65 @@ def ivcl(w_cmd, w_min: float, w_max: float, period: float) -> np.ndarray:
 
 
 def lrc(w_cmd, period: float) -> np.ndarray:
-    """LRC per rotor (eq. 30): sum of w_cmd^2 times ``period`` [rad^2/s]."""
+    """LRC per rotor (eq. 30, Table 2 "LRC"): the integral of the squared commanded speed.
+
+    Parameters
+    ----------
+    w_cmd : array_like, shape (n,) or (n, 4)
+        Commanded rotor speeds at the control samples [rad/s].
+    period : float
+        The time each sample stands for [s] (the control period T_c).
+
+    Returns
+    -------
+    numpy.ndarray
+        Sum of w_cmd^2 times ``period`` [rad^2/s]: shape (4,), one per rotor, for (n, 4)
+        commands; a scalar for (n,).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from adaptquad.performance import lrc
+    >>> w = np.array([[100.0, 500.0], [700.0, 300.0]])
+    >>> lrc(w, 0.001).round(6).tolist()  # (100^2 + 700^2) x 1 ms, (500^2 + 300^2) x 1 ms
+    [500.0, 340.0]
+    """
     w = np.asarray(w_cmd, dtype=float)
     return (w * w).sum(axis=0) * period
 
 
 def weighted_cost(sc: Scenario, ivcl_i, settle_i, lrc_i) -> dict:
-    """SIVCL, SST, SLRS and their sum (eq. 31) with the scenario's weights and normalisation."""
+    """SIVCL, SST, SLRS and their sum J (eq. 31) with the scenario's weights and norms.
+
+    SIVCL = sum a_i IVCL_i / n_1, SST = sum b_i T_s,i / n_2, SLRS = sum c_i LRC_i / n_3,
+    with ``cost.a``, ``cost.b``, ``cost.c`` and ``n = cost.norms()`` of the scenario (n = 1
+    for the paper's J). No divergence penalty.
+
+    Parameters
+    ----------
+    sc : Scenario
+        Gives the weights and the normalisation (``[cost]``).
+    ivcl_i : array_like, shape (4,)
+        IVCL per rotor (eqs. 26-28) [rad].
+    settle_i : array_like, shape (4,)
+        Settling time per output z, phi, theta, psi (eq. 29) [s].
+    lrc_i : array_like, shape (4,)
+        LRC per rotor (eq. 30) [rad^2/s].
+
+    Returns
+    -------
+    dict of str to float
+        ``"sivcl"``, ``"sst"``, ``"slrs"`` and ``"total"`` (their sum, J of eq. 31).
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.performance import weighted_cost
+    >>> sc = aq.load_scenario("sim3")  # weights 1, norms 1: the paper's J
+    >>> terms = weighted_cost(sc, [0.1, 0, 0, 0], [1.0, 2.0, 0.5, 0.5], [10, 10, 10, 10])
+    >>> {k: round(v, 6) for k, v in terms.items()}
+    {'sivcl': 0.1, 'sst': 4.0, 'slrs': 40.0, 'total': 44.1}
+    """
     cost = sc.cost
     n1, n2, n3 = cost.norms()
     sivcl = float(np.dot(cost.a, ivcl_i)) / n1
@@ -122,12 +298,42 @@ def _sample_period(result) -> float:
 # ------------------------------------------------------------------------------------------------
 @np.errstate(all="ignore")  # non-finite terms are reported as such (None in JSON)
 def index_terms(result) -> dict:
-    """The performance index recomputed from a recorded flight.
+    """The paper's performance index (eqs. 26-31) recomputed from a recorded flight.
 
-    Returns a dict of numpy arrays / floats: ``ivcl`` (4,), ``lrc`` (4,), ``settling`` (4,)
-    [s], ``tolerances`` (4,), ``sivcl``, ``sst``, ``slrs``, ``total`` (eq. 31 without penalty),
-    ``penalty`` (the kernel's divergence penalty, 0 for a completed flight) and ``j`` (total +
-    penalty, comparable with the kernel's ``S_J``). Exact only with ``record_every = 1``.
+    Computed offline from the recorded trajectory with the kernel's rules (module docstring),
+    as a check of the kernel's online sums: exact (to rounding) only when every control sample
+    is recorded, ``simulation.record_every = 1``; otherwise each recorded sample stands for
+    ``record_every`` control periods.
+
+    Parameters
+    ----------
+    result : SimResult
+        A flight from :func:`adaptquad.simulate`.
+
+    Returns
+    -------
+    dict
+        ``"ivcl"`` (4,) [rad] and ``"lrc"`` (4,) [rad^2/s] per rotor, ``"settling"`` (4,)
+        [s] and ``"tolerances"`` (4,) [m, rad] per output (numpy arrays); the floats
+        ``"sivcl"``, ``"sst"``, ``"slrs"``, ``"total"`` (eq. 31 without penalty),
+        ``"penalty"`` (the kernel's divergence penalty, 0 for a completed flight) and ``"j"``
+        (total + penalty, comparable with the kernel's J, ``result.cost``).
+
+    See Also
+    --------
+    flight_metrics : The same terms from the kernel's sums, with more metrics.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> from adaptquad.performance import index_terms
+    >>> result = aq.simulate(aq.load_scenario("sim3", {"simulation.duration_s": 1.0}))
+    >>> terms = index_terms(result)
+    >>> terms["ivcl"].shape, terms["settling"].tolist(), terms["penalty"]
+    ((4,), [1.0, 1.0, 1.0, 1.0], 0.0)
+    >>> bool(np.isclose(terms["j"], result.cost, rtol=1e-9))  # the kernel's own sum
+    True
     """
     sc = result.scenario
     v = sc.vehicle
@@ -315,9 +521,35 @@ def _settling_from_summary(S: np.ndarray, duration: float, tc: float) -> np.ndar
 
 def settling_from_summary(raw: np.ndarray, duration: float, tc: float
                           ) -> tuple[np.ndarray, np.ndarray]:
-    """Settling times (n, 4) [s] and settled flags (n, 4) from kernel summary rows (n, N_S).
+    """Settling times and settled flags (eq. 29) from kernel summary rows.
 
-    :func:`settling_rule` applied to the kernel's last exceedance times.
+    :func:`settling_rule` applied to the last exceedance times the kernel keeps per output.
+
+    Parameters
+    ----------
+    raw : numpy.ndarray, shape (n, n_summary) or (n_summary,)
+        Kernel summary rows (:attr:`adaptquad.Summary.raw`).
+    duration : float
+        The flights' planned duration T [s].
+    tc : float
+        The control period [s].
+
+    Returns
+    -------
+    settling : numpy.ndarray, shape (n, 4)
+        Settling times of z, phi, theta, psi [s].
+    settled : numpy.ndarray of bool, shape (n, 4)
+        Whether each output settled.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.performance import settling_from_summary
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})
+    >>> summary = aq.simulate(sc).summary
+    >>> settle, settled = settling_from_summary(summary.raw, 1.0, 0.001)
+    >>> settle.shape, bool(settled.any())  # nothing settles within 1 s
+    ((1, 4), False)
     """
     raw = np.atleast_2d(raw)
     code = raw[:, K.S_STATUS].astype(int)[:, None]
@@ -331,7 +563,7 @@ def settling_from_summary(raw: np.ndarray, duration: float, tc: float
 # ------------------------------------------------------------------------------------------------
 def tracking_index(raw: np.ndarray, sc: Scenario, control_period: float | None = None,
                    duration: float | None = None) -> dict[str, np.ndarray]:
-    """The default index of ``cost.form = "tracking"`` from kernel summary rows (n, N_S).
+    """The well-posed index of ``cost.form = "tracking"`` (the default) from summary rows.
 
     Four terms, each divided by a stated reference scale so that a reasonable flight scores
     O(1) on each and none dominates by orders of magnitude:
@@ -350,7 +582,46 @@ def tracking_index(raw: np.ndarray, sc: Scenario, control_period: float | None =
     at P = ``cost.penalty``: J = P tanh(raw / P) (+ P (2 - t_div / T) if the flight diverged:
     finite, worse than any completed flight, an earlier divergence costs more). A
     controller that does nothing never settles (settle = 1) and accumulates the whole error
-    (track >> 1), so it ranks below any controller that flies, unlike the paper's J (docs).
+    (track >> 1), so it ranks below any controller that flies, unlike the paper's J
+    (``docs/paper-deviations.md``).
+
+    Parameters
+    ----------
+    raw : numpy.ndarray, shape (n, n_summary) or (n_summary,)
+        Kernel summary rows (:attr:`adaptquad.Summary.raw`).
+    sc : Scenario
+        Gives the weights and reference scales (``cost.w_track``, ``cost.track_ref``, ...,
+        ``cost.penalty``), the settling band and the vehicle.
+    control_period : float, optional
+        The flights' control period [s]; default ``sc.simulation.control_period_s``.
+    duration : float, optional
+        The flights' planned duration T [s]; default ``simulation.dt_s`` x the number of
+        steps.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Each of shape (n,), dimensionless: ``"track"``, ``"settle"``, ``"limits"``,
+        ``"energy"`` (the terms above), ``"raw"`` (their weighted sum, inf if it overflowed),
+        ``"penalty"`` (0 for a completed flight) and ``"j"`` (the saturated sum plus the
+        penalty: the index).
+
+    See Also
+    --------
+    scenario_index : The index of the scenario's own ``cost.form``.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.performance import tracking_index
+    >>> sc = aq.load_scenario("sim3-uncertain", {"simulation.duration_s": 1.0})
+    >>> terms = tracking_index(aq.simulate(sc).summary.raw, sc)
+    >>> sorted(terms)
+    ['energy', 'j', 'limits', 'penalty', 'raw', 'settle', 'track']
+    >>> terms["settle"].tolist(), terms["penalty"].tolist()  # never settled in 1 s
+    ([1.0], [0.0])
+    >>> bool(0 < terms["j"][0] < sc.cost.penalty)
+    True
     """
     raw = np.atleast_2d(raw)
     c = sc.cost
@@ -387,8 +658,39 @@ def tracking_index(raw: np.ndarray, sc: Scenario, control_period: float | None =
 
 def scenario_index(raw: np.ndarray, sc: Scenario, control_period: float | None = None,
                    duration: float | None = None) -> np.ndarray:
-    """J of the scenario's ``cost.form`` for kernel summary rows: the kernel's J (eq. 31, with
-    the divergence penalty) for "paper", :func:`tracking_index` for "tracking"."""
+    """The scenario's index (``cost.form``) of each flight, from kernel summary rows.
+
+    For ``cost.form = "paper"`` the kernel's J (eq. 31 with the divergence penalty,
+    :attr:`adaptquad.Summary.cost`); for ``"tracking"`` the ``"j"`` of :func:`tracking_index`.
+    This is what the tuners minimise.
+
+    Parameters
+    ----------
+    raw : numpy.ndarray, shape (n, n_summary) or (n_summary,)
+        Kernel summary rows (:attr:`adaptquad.Summary.raw`).
+    sc : Scenario
+        Its ``cost.form`` picks the index.
+    control_period, duration : float, optional
+        As for :func:`tracking_index` (unused by the paper's form).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        The index per flight (dimensionless).
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.performance import scenario_index, tracking_index
+    >>> sc = aq.load_scenario("sim3", {"simulation.duration_s": 1.0})  # cost.form = "paper"
+    >>> summary = aq.simulate(sc).summary
+    >>> bool(scenario_index(summary.raw, sc)[0] == summary.cost[0])
+    True
+    >>> tracking = sc.replace(**{"cost.form": "tracking"})
+    >>> bool(scenario_index(summary.raw, tracking)[0]
+    ...      == tracking_index(summary.raw, tracking)["j"][0])
+    True
+    """
     raw = np.atleast_2d(raw)
     if sc.cost.form == "paper":
         return raw[:, K.S_J].copy()

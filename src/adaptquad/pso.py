@@ -1,7 +1,7 @@
 """Particle swarm optimisation exactly as in section 3.2 of the paper (eqs. 32-39, Steps 1-8).
 
-Paper symbol -> code name
--------------------------
+Paper symbol -> code name:
+
 ==========================  =====================================================
 ``m`` (dimension)           ``dim``
 ``n``, ``n_pop``            ``n_particles``
@@ -61,11 +61,34 @@ def _check_int(name: str, value: object, minimum: int) -> int:
 def check_box(lower: Any, upper: Any, field_name: str = "bounds") -> tuple[np.ndarray, np.ndarray]:
     """Validate a search box and return ``(lower, upper)`` as 1-D float arrays.
 
+    Parameters
+    ----------
+    lower, upper : array_like, shape (dim,)
+        The box's corners.
+    field_name : str, default "bounds"
+        The field named in the error message (``"tuning.box"``, ...).
+
+    Returns
+    -------
+    lower, upper : numpy.ndarray of float, shape (dim,)
+        Copies of the corners.
+
     Raises
     ------
     ConfigError
         Naming ``field_name`` unless both are non-empty 1-D, same length, finite and
         ``lower < upper`` component-wise.
+
+    Examples
+    --------
+    >>> from adaptquad.pso import check_box
+    >>> lo, hi = check_box([0, 0], [1, 2])
+    >>> lo.tolist(), hi.tolist()
+    ([0.0, 0.0], [1.0, 2.0])
+    >>> check_box([0, 1], [1, 1], "tuning.box")
+    Traceback (most recent call last):
+        ...
+    adaptquad.errors.ConfigError: tuning.box = [[0, 1], [1, 1]]: each lower bound must be ...
     """
     try:
         lo = np.array(lower, dtype=float)
@@ -84,24 +107,53 @@ def check_box(lower: Any, upper: Any, field_name: str = "bounds") -> tuple[np.nd
 
 @dataclass
 class PSOResult:
-    """Outcome of one PSO run (SciPy-like).
+    """Outcome of one PSO run (SciPy-like), as :meth:`ParticleSwarm.result` returns it.
 
-    Attributes
+    Parameters
     ----------
-    x : ndarray (dim,)
-        Global best position ``X^gbest``.
+    x : numpy.ndarray, shape (dim,)
+        Global best position ``X^gbest`` (eq. 37).
     fun : float
         Its cost (``inf`` if no finite cost was ever seen).
     nit : int
         Iterations performed (Steps 2-7), not counting the initial evaluation.
     nfev : int
         Number of cost evaluations, ``n_particles * (nit + 1)``.
-    history_best_cost : ndarray (nit + 1,)
+    history_best_cost : numpy.ndarray, shape (nit + 1,)
         Best cost after the initial evaluation and after each iteration (non-increasing).
-    history_positions : ndarray (nit + 1, n_particles, dim)
+    history_positions : numpy.ndarray, shape (nit + 1, n_particles, dim)
         Every evaluated position, initial population first.
-    history_costs : ndarray (nit + 1, n_particles)
+    history_costs : numpy.ndarray, shape (nit + 1, n_particles)
         The corresponding costs (non-finite values stored as ``inf``).
+    message : str, default ""
+        Why the run ended.
+    success : bool, default True
+        Whether a finite cost was found.
+
+    Attributes
+    ----------
+    x : numpy.ndarray, shape (dim,)
+        As above.
+    fun : float
+        As above.
+    nit, nfev : int
+        As above.
+    history_best_cost, history_positions, history_costs : numpy.ndarray
+        As above.
+    message : str
+        As above.
+    success : bool
+        As above.
+
+    Examples
+    --------
+    >>> from adaptquad.pso import pso_minimize
+    >>> res = pso_minimize(lambda x: float((x ** 2).sum()), [(-1, 1), (-1, 1)], max_iter=20,
+    ...                    rng=0)
+    >>> res.nit, res.nfev, res.history_positions.shape, res.history_costs.shape
+    (20, 168, (21, 8, 2), (21, 8))
+    >>> bool(res.fun == res.history_best_cost[-1] == res.history_costs.min()), res.success
+    (True, True)
     """
 
     x: np.ndarray
@@ -148,6 +200,56 @@ class ParticleSwarm:
     rng : int, SeedSequence, Generator or None
         Normalised with :func:`numpy.random.default_rng`. All randomness of the swarm comes
         from this generator, in the order stated above.
+
+    Attributes
+    ----------
+    lower, upper : numpy.ndarray, shape (dim,)
+        The search box.
+    dim : int
+        ``m``, the dimension.
+    n_particles : int
+        ``n``.
+    w0, alpha, xi1, xi2 : float
+        As given.
+    rng : numpy.random.Generator
+        The swarm's generator.
+    positions, velocities : numpy.ndarray, shape (n, dim)
+        ``X_j(t)`` and ``V_j(t)``, the positions last asked and their velocities.
+    inertia : float
+        ``w(t)``.
+    iteration : int
+        ``t``: iterations told after the initial evaluation.
+    n_evaluations : int
+        Costs told so far.
+    personal_best_position : numpy.ndarray, shape (n, dim)
+        ``X_j^best(t)`` (eq. 36).
+    personal_best_cost : numpy.ndarray, shape (n,)
+        ``J(X_j^best(t))``, ``inf`` before the first ``tell``.
+    best_position : numpy.ndarray, shape (dim,)
+        ``X^gbest(t)`` (eq. 37; property).
+    best_cost : float
+        Its cost (property).
+    history_best_cost, history_positions, history_costs : list
+        Per told generation: the best cost, the positions and their costs.
+
+    See Also
+    --------
+    pso_minimize : The whole run (Steps 1-8) on a cost function.
+    adaptquad.optimizers.PaperPSO : This swarm behind the optimizers' ask/tell protocol.
+
+    Examples
+    --------
+    Ask for positions, evaluate them, tell their costs: Step 1, then one iteration per pair.
+
+    >>> from adaptquad.pso import ParticleSwarm
+    >>> swarm = ParticleSwarm([-1.0, -1.0], [1.0, 1.0], n_particles=8, rng=0)
+    >>> for _ in range(1 + 30):
+    ...     X = swarm.ask()  # (8, 2) positions
+    ...     swarm.tell((X ** 2).sum(axis=1))
+    >>> swarm.iteration, swarm.n_evaluations, round(swarm.inertia, 4)  # w(30) = 0.99^30
+    (30, 248, 0.7397)
+    >>> bool(swarm.best_cost < 1e-2), swarm.result().nfev
+    (True, 248)
     """
 
     def __init__(
@@ -249,7 +351,8 @@ class ParticleSwarm:
         self.history_costs.append(c)
 
     def result(self, message: str = "", success: bool | None = None) -> PSOResult:
-        """Snapshot of the run so far as a :class:`PSOResult`."""
+        """Snapshot of the run so far as a :class:`PSOResult` (RuntimeError before the first
+        ``tell``); ``success`` defaults to "a finite cost was found"."""
         if self.n_evaluations == 0:
             raise RuntimeError("no population has been evaluated yet")
         return PSOResult(
@@ -293,17 +396,44 @@ def pso_minimize(
         never replaces a personal best, so the run is unchanged.
     bounds : sequence of (low, high)
         One pair per dimension, finite, ``low < high``.
-    n_particles, max_iter, w0, alpha, xi1, xi2
-        PSO settings, defaults from section 4.3 of the paper.
+    n_particles : int, default 8
+        Particles ``n`` (section 4.3 of the paper, as the other defaults).
+    max_iter : int, default 100
+        Iterations ``max(t)`` after the initial evaluation (Step 8).
+    w0, alpha, xi1, xi2 : float, default 1.0, 0.99, 2.0, 2.0
+        ``w(0)``, the inertia damping ratio, the personal and global learning coefficients
+        (eq. 38).
     rng : int, SeedSequence, Generator or None
         Source of randomness (see :class:`ParticleSwarm`).
+    vectorized : bool, default False
+        Call ``func`` once per iteration on the whole swarm.
     callback : callable, optional
         ``callback(intermediate_result)`` after every iteration, with ``x``, ``fun``, ``nit``,
         ``nfev`` attributes; returning ``True`` stops the run.
+    thresholds : bool, default False
+        Pass the personal-best costs to ``func`` (see ``func``).
 
     Returns
     -------
     PSOResult
+        The global best, its cost and the whole history; ``message`` says why the run ended.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``bounds``, ``max_iter`` or a PSO setting that is out of range.
+
+    Examples
+    --------
+    >>> from adaptquad.pso import pso_minimize
+    >>> res = pso_minimize(lambda X: (X ** 2).sum(axis=1), [(-1, 1), (-1, 1)], max_iter=50,
+    ...                    rng=0, vectorized=True)
+    >>> res.nit, res.nfev, bool(res.fun < 1e-2), res.message
+    (50, 408, True, 'Maximum number of iterations reached.')
+    >>> res = pso_minimize(lambda X: (X ** 2).sum(axis=1), [(-1, 1), (-1, 1)], rng=0,
+    ...                    vectorized=True, callback=lambda r: r.nit >= 5)
+    >>> res.nit, res.message
+    (5, 'Stopped by the callback.')
     """
     try:
         b = np.array(bounds, dtype=float)

@@ -35,6 +35,11 @@ validation block and ``chosen_gains``.
 Resume. After every generation ``state.json`` holds the optimizer's checkpoint (its seed and
 the costs it was told; :func:`adaptquad.optimizers.restore_optimizer` replays them) and the
 history; a rerun with the same spec continues from it and ends with the same result.json.
+
+Constants: ``PAPER_ROW1`` is the paper's Table 2 row-1 gains, ``{"lambda": 0.8193, "gamma1":
+0.3193, "k_d": 0.5686}``, validated beside the candidates of an adaptive controller (label
+``"paper row 1"``); ``STREAM_VALID = 2`` is the sampling stream of the held-out validation
+(:mod:`adaptquad.uncertainty`).
 """
 
 from __future__ import annotations
@@ -56,13 +61,35 @@ from .uncertainty import STREAM_TRAIN, sample_rows
 
 __all__ = ["PAPER_ROW1", "RobustObjective", "tune_robust", "STREAM_VALID", "space_of"]
 
+#: The sampling stream of the held-out validation.
 STREAM_VALID = 2
+#: The paper's Table 2 row-1 gains, validated beside the candidates.
 PAPER_ROW1 = {"lambda": 0.8193, "gamma1": 0.3193, "k_d": 0.5686}  # Table 2, row 1
 ROWS_PER_TASK = 512
 
 
 def space_of(sc: Scenario):
-    """The scenario's search space (``tuning.parameters``, box, ``tuning.scale``)."""
+    """The scenario's search space: ``tuning.parameters`` in their box on ``tuning.scale``.
+
+    Parameters
+    ----------
+    sc : Scenario
+        Its ``[tuning]`` section gives the names, ``lower`` / ``upper`` and the scale (one
+        for all, or one per parameter).
+
+    Returns
+    -------
+    SearchSpace
+        The box, mapped to the unit cube the optimizers work in.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.robust import space_of
+    >>> space = space_of(aq.load_scenario("sim3-uncertain"))
+    >>> space.dim, space.names[:4], space.scales[:4]
+    (8, ('lambda', 'gamma1', 'k_d', 'observer.pole'), ('log', 'log', 'log', 'log'))
+    """
     from .space import SearchSpace
 
     t = sc.tuning
@@ -79,11 +106,73 @@ def _fly_rows(task):
 
 
 class RobustObjective:
-    """Search vectors (gains) -> aggregated index over the K training flights.
+    """The robust tuning's cost: gains -> the aggregated index over K training flights.
 
-    ``objective(X) -> (n,)`` for gains ``X`` (n, dim) in the order of ``names``;
-    :meth:`flights` gives the per-flight indices (n, K). ``executor`` (default: this process)
-    runs the kernel chunks.
+    Every candidate flies the same K training samples of the scenario's ``[uncertainty]``
+    (stream 1 of the seed, samples ``0 .. K - 1``, drawn by ``tuning.sampling``; common random
+    numbers) at ``tuning.dt_s`` with the scenario's control period; each flight is scored by
+    the scenario's index (:func:`adaptquad.performance.scenario_index`) and a candidate's cost
+    is the mean or the CVaR95 of its K indices. Without ``[uncertainty]``, K = 1 (the nominal
+    flight). ``objective(X)`` scores a whole batch in one kernel call (split in chunks of 512
+    flights over the executor).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario tuned (its ``[tuning]``, ``[cost]`` and ``[uncertainty]``).
+    names : sequence of str
+        The searched gains and design parameters, the columns of ``X``
+        (``tuning.parameters`` names).
+    samples : int, optional
+        K, the training flights per candidate; default ``tuning.samples``.
+    aggregate : {"mean", "cvar"}, optional
+        How the K indices are aggregated; default ``tuning.aggregate``.
+    seed : int, optional
+        The training samples' seed; default ``tuning.seed``.
+    executor : Executor, optional
+        Runs the kernel chunks (:mod:`adaptquad.parallel`); default a
+        :class:`~adaptquad.parallel.SerialExecutor` (this process, the kernel on all numba
+        threads).
+
+    Attributes
+    ----------
+    sc : Scenario
+        As given.
+    names : list of str
+        As given.
+    k : int
+        K, the number of training flights per candidate.
+    base : numpy.ndarray, shape (k, n_params)
+        The training samples' kernel rows (before the candidate's gains are set).
+    aggregate : str
+        ``"mean"`` or ``"cvar"``.
+    dt : float
+        The integration step [s] (``tuning.dt_s``).
+    ratio : int
+        Integration steps per control period.
+    n_steps : int
+        Integration steps per flight.
+    executor : Executor
+        As given.
+
+    See Also
+    --------
+    tune_robust : The tuning that minimises it.
+    adaptquad.objective.ScenarioObjective : The paper's tuning's cost (one nominal flight).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> from adaptquad.robust import RobustObjective
+    >>> sc = aq.load_scenario("sim3-uncertain", {"simulation.duration_s": 1.0,
+    ...                                          "tuning.samples": 4})
+    >>> objective = RobustObjective(sc, ["lambda", "gamma1", "k_d"])
+    >>> X = np.array([[0.8193, 0.3193, 0.5686], [5.2, 0.05, 2.4]])
+    >>> objective.k, objective(X).shape, objective.flights(X).shape
+    (4, (2,), (2, 4))
+    >>> bool(np.allclose(objective(X), objective.flights(X).mean(axis=1)))
+    True
     """
 
     def __init__(self, sc: Scenario, names, *, samples: int | None = None,
@@ -116,7 +205,8 @@ class RobustObjective:
         self.executor = executor
 
     def flights(self, X: np.ndarray) -> np.ndarray:
-        """Index of every (candidate, training sample): shape (n, K)."""
+        """The index of every (candidate, training sample), shape (n, K), for gains ``X``
+        of shape (n, dim) (or (dim,))."""
         from .performance import scenario_index
         from .simulate import driver_of, set_design
 
@@ -188,8 +278,78 @@ def check_budget(sc: Scenario, validate: bool = True) -> int:
 def tune_robust(sc: Scenario, out_dir: str | Path | None = None, *, workers: int | None = None,
                 dask: str | None = None, progress: Callable[[int, int], None] | None = None,
                 force: bool = False, validate: bool = True) -> dict:
-    """Tune ``sc``'s gains with ``tuning.method`` on robust scores; return the result dict
-    (also written to ``out_dir/result.json``). See the module docstring."""
+    """Tune ``sc``'s gains with ``tuning.method`` on robust scores, validated on held-out flights.
+
+    The robust tuning of :func:`adaptquad.tune` (any method or scale but the paper's
+    ``paper-pso`` on a linear scale): ``tuning.starts`` runs of ``tuning.method``
+    (:func:`adaptquad.optimizers.make_optimizer`) over :func:`space_of`, each candidate scored
+    by :class:`RobustObjective`, then the racing and the held-out validation described in the
+    module docstring. Seeded: the same result for any workers or executor, and after a
+    resume.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario tuned (``[tuning]``: method, parameters, box, scale, budget in flights,
+        samples, aggregate, starts, rescore_*, validation_samples, validate_top, seed).
+    out_dir : str or path, optional
+        Folder for ``state.json`` (the checkpoint after every generation) and
+        ``result.json``; a run with the same spec resumes from it. None keeps everything in
+        memory.
+    workers : int, optional
+        Worker processes (:func:`adaptquad.parallel.make_executor`); default this process.
+    dask : str, optional
+        A Dask scheduler address instead of local workers.
+    progress : callable, optional
+        ``progress(done, total)`` in flights of the search, after each generation.
+    force : bool, default False
+        Replace the state of a run of another spec found in ``out_dir`` instead of refusing.
+    validate : bool, default True
+        Run the racing and the validation; False chooses the best training candidate
+        (``chosen_label = "best training"``).
+
+    Returns
+    -------
+    dict
+        The content of result.json (plain Python values): ``"spec"``, ``"method"``,
+        ``"space"`` (:meth:`SearchSpace.as_dict <adaptquad.space.SearchSpace.as_dict>`),
+        ``"flights_used"``, ``"candidates_evaluated"``, ``"samples_per_candidate"`` (K),
+        ``"aggregate"``, ``"starts"``, ``"stopped_early"``, ``"stop_reason"``,
+        ``"history"`` (``"flights"`` and ``"best_cost"``, the best training cost so far after
+        each generation), ``"best_training"`` (``"gains"`` and ``"cost"``), with racing
+        ``"rescore"``, with validation ``"validation"`` (``"samples"``, ``"stream"``,
+        ``"seed"``, ``"aggregate"``, per gain set in ``"candidates"`` its ``"label"``,
+        ``"gains"``, ``"training_cost"``, ``"mean"``, ``"cvar95"``, ``"success_rate"``,
+        ``"terms"``, ... and the ``"chosen"`` one), ``"chosen_gains"`` and
+        ``"chosen_label"``, ``"best_gains"`` (= ``chosen_gains``) and ``"best_cost"`` (the best
+        training cost). Costs are the scenario's index (dimensionless).
+
+    Raises
+    ------
+    ConfigError
+        A searched parameter the controller does not have, a budget too small for the racing
+        stage, ``tuning.dt_s`` that does not divide the control period.
+    ResultExistsError
+        ``out_dir`` holds the state of a run of another spec and ``force`` is False.
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.robust import tune_robust
+    >>> sc = aq.load_scenario("sim3-uncertain", {
+    ...     "simulation.duration_s": 1.0, "tuning.parameters": ["lambda", "gamma1", "k_d"],
+    ...     "tuning.scale": "log", "tuning.lower": [0.1] * 3, "tuning.upper": [10.0] * 3,
+    ...     "tuning.starts": 1, "tuning.samples": 4, "tuning.popsize": 8,
+    ...     "tuning.budget": 160, "tuning.rescore_samples": 0,
+    ...     "tuning.validation_samples": 8, "tuning.validate_top": 2})
+    >>> res = tune_robust(sc)
+    >>> res["method"], res["candidates_evaluated"], res["flights_used"]
+    ('de', 40, 160)
+    >>> [c["label"] for c in res["validation"]["candidates"]]
+    ['scenario', 'candidate 1', 'candidate 2', 'paper row 1']
+    >>> res["best_gains"] == res["chosen_gains"], sorted(res["best_gains"])
+    (True, ['gamma1', 'k_d', 'lambda'])
+    """
     from .fileio import write_json
     from .optimizers import make_optimizer, restore_optimizer
     from .parallel import make_executor

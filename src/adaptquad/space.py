@@ -10,6 +10,8 @@ Both maps are exact at the corners of the box (``u = 0`` gives ``lower`` and ``u
 ``upper`` bit for bit, whatever rounding the formula would otherwise do) and round-trip to a
 few ulps. Parameter names are free strings such as ``"lambda"`` or per-channel names such as
 ``"gamma1.phi"``, so 3 to 12 dimensional spaces use the same code path.
+
+Constants: ``SCALES = ("linear", "log")``, the scales a parameter can have.
 """
 
 from __future__ import annotations
@@ -24,11 +26,18 @@ from .errors import ConfigError
 
 __all__ = ["SCALES", "SearchSpace"]
 
+#: The scales a parameter can have.
 SCALES = ("linear", "log")
 
 
 class SearchSpace:
     """A box of named parameters, each on a linear or log scale, mapped to the unit cube.
+
+    The tuners' search space (:func:`adaptquad.robust.space_of` builds a scenario's): the
+    optimizers of :mod:`adaptquad.optimizers` propose points ``u`` of ``[0, 1]^d``,
+    :meth:`to_gains` maps them to gains, ``x = lower * (1 - u) + upper * u`` on a linear scale
+    and ``x = lower * (upper / lower) ** u`` on a log scale (exact at the corners), and
+    :meth:`to_unit` maps gains back. Immutable; equal spaces compare equal and hash alike.
 
     Parameters
     ----------
@@ -51,11 +60,30 @@ class SearchSpace:
         is not finite, has the wrong length or ``lower >= upper``, or a log-scaled parameter
         with ``lower <= 0``; ``<field>.scale`` for an unknown scale or a wrong number of scales.
 
+    Attributes
+    ----------
+    names : tuple of str
+        Parameter names, in coordinate order (property).
+    lower, upper : numpy.ndarray, shape (d,)
+        The box's corners, read-only (properties).
+    scales : tuple of str
+        ``"linear"`` or ``"log"`` per parameter (property).
+    dim : int
+        ``d``, the number of parameters (property).
+
     Examples
     --------
-    >>> s = SearchSpace(["lambda", "gamma1"], [1e-2, 1e-2], [5e2, 5e2], scale="log")
-    >>> s.to_gains([[0.0, 1.0]]).tolist()
-    [[0.01, 500.0]]
+    >>> from adaptquad.space import SearchSpace
+    >>> s = SearchSpace(["lambda", "gamma1", "observer.model"], [1e-2, 1e-2, 0.0],
+    ...                 [5e2, 5e2, 1.0], scale=["log", "log", "linear"])
+    >>> s
+    SearchSpace(lambda: [0.01, 500] log; gamma1: [0.01, 500] log; observer.model: [0, 1] linear)
+    >>> s.to_gains([[0.0, 1.0, 0.5], [0.5, 0.5, 0.25]]).round(4).tolist()  # 0.5: sqrt(5)
+    [[0.01, 500.0, 0.5], [2.2361, 2.2361, 0.25]]
+    >>> s.to_unit([[0.01, 500.0, 0.5]]).tolist()
+    [[0.0, 1.0, 0.5]]
+    >>> SearchSpace.from_dict(s.as_dict()) == s
+    True
     """
 
     def __init__(
@@ -202,6 +230,13 @@ class SearchSpace:
         -------
         ndarray (..., d)
             Gains; ``U = 0`` gives ``lower`` and ``U = 1`` gives ``upper`` exactly.
+
+        Examples
+        --------
+        >>> from adaptquad.space import SearchSpace
+        >>> s = SearchSpace(["lambda", "k_d"], [0.1, 0.0], [10.0, 4.0], scale=["log", "linear"])
+        >>> s.to_gains([[0.5, 0.5], [1.5, -1.0]]).round(6).tolist()  # clipped to the box
+        [[1.0, 2.0], [10.0, 0.0]]
         """
         u = np.clip(self._check_shape(U, "unit point"), 0.0, 1.0)
         lo, hi = self._lower, self._upper
@@ -224,6 +259,13 @@ class SearchSpace:
         -------
         ndarray (..., d)
             ``lower`` maps to 0 and ``upper`` to 1 exactly.
+
+        Examples
+        --------
+        >>> from adaptquad.space import SearchSpace
+        >>> s = SearchSpace(["lambda", "k_d"], [0.1, 0.0], [10.0, 4.0], scale=["log", "linear"])
+        >>> s.to_unit([[1.0, 2.0], [100.0, 4.0]]).round(6).tolist()  # outside: beyond 1
+        [[0.5, 0.5], [1.5, 1.0]]
         """
         x = self._check_shape(X, "gains")
         lo, hi = self._lower, self._upper
@@ -235,7 +277,8 @@ class SearchSpace:
         return np.where(x == lo, 0.0, np.where(x == hi, 1.0, u))
 
     def contains(self, X: Any) -> np.ndarray:
-        """Whether each row of ``X`` (shape ``(..., d)``) lies in the closed box."""
+        """Whether each row of ``X`` (shape ``(..., d)``) lies in the closed box: a bool array
+        of shape ``X.shape[:-1]``."""
         x = self._check_shape(X, "gains")
         return np.all((x >= self._lower) & (x <= self._upper), axis=-1)
 

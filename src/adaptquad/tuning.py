@@ -42,6 +42,10 @@ JSON and non-finite numbers
     every JSON file adaptquad writes) and read back as +inf, the only non-finite cost a
     checkpoint may hold; checkpoints of older versions with the strings ``"inf"``... are still
     read. Finite floats round-trip exactly.
+
+Constants
+    ``PAPER_NAMES = ("lambda", "gamma1", "k_d")``: the gains the paper searches, (Lambda,
+    Gamma_1, K_D), the names of :meth:`TuningSpec.paper`.
 """
 
 from __future__ import annotations
@@ -84,34 +88,106 @@ Objective = Callable[[np.ndarray, np.ndarray], Any]
 
 # --------------------------------------------------------------------------- JSON helpers
 def json_float(v: Any) -> float:
-    """Read a cost written by this module: a number, null = +inf (a subregion where every
-    flight failed), or the legacy strings ``"inf"``, ``"-inf"``, ``"nan"``."""
+    """Read a cost written by this module's JSON files (module docstring).
+
+    Parameters
+    ----------
+    v : float, int, str or None
+        A number; None (JSON null) for +inf (a subregion where every flight failed); or one of
+        the legacy strings ``"inf"``, ``"-inf"``, ``"nan"`` of older checkpoints.
+
+    Returns
+    -------
+    float
+        The cost.
+
+    Raises
+    ------
+    ValueError
+        For anything else (TypeError for a value of another type).
+
+    Examples
+    --------
+    >>> from adaptquad.tuning import json_float
+    >>> json_float(1.5), json_float(None), json_float("inf")
+    (1.5, inf, inf)
+    """
     return json_number(v, null=math.inf)
 
 
 # --------------------------------------------------------------------------- spec
 @dataclass(frozen=True)
 class TuningSpec:
-    """What to search and how (everything that determines the results).
+    """What the subregion PSO searches and how: everything that determines its results.
+
+    The box is split into ``k ** dim`` equal subregions (Remark 2, :func:`split_box`), each
+    searched by the PSO of eqs. 32-39 (:class:`~adaptquad.pso.ParticleSwarm`) with the
+    settings below. Validated on construction (values are normalised: tuples of floats,
+    ints); :func:`adaptquad.objective.tuning_spec` builds the spec of a scenario's
+    ``[tuning]``.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Names of the searched parameters, e.g. ``("lambda", "gamma1", "k_d")`` (distinct).
+    lower, upper : sequence of float
+        The feasible box, one bound per name (``[0, 500]^3`` in the paper), finite,
+        ``lower < upper``.
+    k : int, default 5
+        Divisions per axis (>= 1); ``k**dim`` subregions (5 -> 125 in the paper).
+    n_particles : int, default 8
+        Particles per subregion's swarm.
+    max_iter : int, default 100
+        PSO iterations after the initial evaluation (>= 0).
+    w0, alpha, xi1, xi2 : float, default 1.0, 0.99, 2.0, 2.0
+        The inertia weight w(0), its damping ratio and the personal and global learning
+        coefficients (eq. 38; section 4.3 defaults).
+    seed : int, default 0
+        Root of the ``SeedSequence`` spawned once per subregion.
+    chunk_size : int, default 1
+        Subregions advanced together in one task (does not change results).
+    metadata : dict, optional
+        JSON-serialisable description of the objective (scenario, weights, ...). It is part of
+        the identity checked on resume, so a folder is never resumed with another objective
+        that declares different metadata.
 
     Attributes
     ----------
     names : tuple of str
-        Names of the searched parameters, e.g. ``("lambda", "gamma1", "k_d")``.
+        As above.
     lower, upper : tuple of float
-        Feasible box (``[0, 500]^3`` in the paper).
-    k : int
-        Divisions per axis; ``k**dim`` subregions (5 -> 125 in the paper).
-    n_particles, max_iter, w0, alpha, xi1, xi2
-        PSO settings (section 4.3 defaults).
-    seed : int
-        Root of the ``SeedSequence`` spawned once per subregion.
-    chunk_size : int
-        Subregions advanced together in one task (does not change results).
+        As above.
+    k, n_particles, max_iter, seed, chunk_size : int
+        As above.
+    w0, alpha, xi1, xi2 : float
+        As above.
     metadata : dict
-        JSON-serialisable description of the objective (scenario, weights, ...). It is part of
-        the identity checked on resume, so a folder is never resumed with another objective
-        that declares different metadata.
+        As above (a JSON round-tripped copy).
+    dim : int
+        The number of searched parameters (property).
+    n_subregions : int
+        ``k ** dim`` (property).
+    evaluations_per_subregion : int
+        ``n_particles * (max_iter + 1)`` (property).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``tuning.<field>`` for a value out of range (e.g. ``tuning.box`` for an empty
+        box, ``tuning.k`` for k < 1, ``tuning.metadata`` for metadata that is not JSON).
+
+    Examples
+    --------
+    >>> from adaptquad.tuning import TuningSpec
+    >>> paper = TuningSpec.paper()  # section 4.3
+    >>> paper.names, paper.n_subregions, paper.evaluations_per_subregion
+    (('lambda', 'gamma1', 'k_d'), 125, 808)
+    >>> spec = TuningSpec(names=["a", "b"], lower=[-1, -1], upper=[1, 1], k=2,
+    ...                   n_particles=4, max_iter=10, seed=1)
+    >>> spec.lower, spec.dim, spec.n_subregions
+    ((-1.0, -1.0), 2, 4)
+    >>> TuningSpec.from_json_dict(spec.to_json_dict()) == spec
+    True
     """
 
     names: tuple[str, ...]
@@ -172,17 +248,21 @@ class TuningSpec:
 
     @property
     def dim(self) -> int:
+        """The number of searched parameters."""
         return len(self.names)
 
     @property
     def n_subregions(self) -> int:
+        """``k ** dim``, the number of subregions."""
         return self.k**self.dim
 
     @property
     def evaluations_per_subregion(self) -> int:
+        """``n_particles * (max_iter + 1)``, the objective's rows per subregion."""
         return self.n_particles * (self.max_iter + 1)
 
     def to_json_dict(self) -> dict[str, Any]:
+        """Every field as JSON-ready values (that of ``spec.json``)."""
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["names"] = list(self.names)
         d["lower"] = list(self.lower)
@@ -191,6 +271,7 @@ class TuningSpec:
 
     @classmethod
     def from_json_dict(cls, d: dict[str, Any]) -> TuningSpec:
+        """Inverse of :meth:`to_json_dict` (ConfigError naming ``tuning`` for unknown keys)."""
         known = {f.name for f in fields(cls)}
         unknown = set(d) - known
         if unknown:
@@ -210,9 +291,11 @@ class TuningSpec:
         return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
     def subregions(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The subregions' boxes ``(lo, hi)``, in the order of :func:`split_box`."""
         return split_box(self.lower, self.upper, self.k)
 
     def seeds(self) -> list[np.random.SeedSequence]:
+        """One child ``SeedSequence`` per subregion, spawned from ``seed``."""
         return np.random.SeedSequence(self.seed).spawn(self.n_subregions)
 
 
@@ -222,13 +305,34 @@ def split_box(lower: Any, upper: Any, k: int) -> list[tuple[np.ndarray, np.ndarr
     Order: C order over the axes (axis 0 slowest), i.e. subregion number
     ``i = sum_a idx_a * k**(dim-1-a)`` has, on axis ``a``, the cell ``idx_a`` whose edges are
     ``lower + (upper - lower) * idx_a / k`` and ``... * (idx_a + 1) / k``. Adjacent cells share
-    the exact same float edge, and the outer edges are exactly ``lower`` and ``upper``.
+    the exact same float edge, and the outer edges are exactly ``lower`` and ``upper``
+    (Remark 2 of the paper: 5 parts per axis of ``[0, 500]^3``).
+
+    Parameters
+    ----------
+    lower, upper : array_like, shape (dim,)
+        The box.
+    k : int
+        Parts per axis (>= 1).
+
+    Returns
+    -------
+    list of tuple of (numpy.ndarray, numpy.ndarray)
+        ``k**dim`` pairs ``(lo, hi)``, each of shape (dim,).
 
     Raises
     ------
     ConfigError
         ``tuning.k`` unless ``k`` is an integer >= 1, ``tuning.box`` unless the box is finite
         with ``lower < upper``.
+
+    Examples
+    --------
+    >>> from adaptquad.tuning import split_box
+    >>> boxes = split_box([0, 0], [500, 500], 2)
+    >>> [(lo.tolist(), hi.tolist()) for lo, hi in boxes]  # doctest: +NORMALIZE_WHITESPACE
+    [([0.0, 0.0], [250.0, 250.0]), ([0.0, 250.0], [250.0, 500.0]),
+     ([250.0, 0.0], [500.0, 250.0]), ([250.0, 250.0], [500.0, 500.0])]
     """
     k = _check_int("tuning.k", k, 1)
     lo, hi = check_box(lower, upper, "tuning.box")
@@ -246,7 +350,53 @@ def split_box(lower: Any, upper: Any, k: int) -> list[tuple[np.ndarray, np.ndarr
 # --------------------------------------------------------------------------- results
 @dataclass
 class SubregionResult:
-    """Best of one subregion, with the full PSO history (a :class:`PSOResult` in ``pso``)."""
+    """The best point of one subregion, with the full PSO history.
+
+    Parameters
+    ----------
+    index : int
+        The subregion's number (order of :func:`split_box`).
+    names : tuple of str
+        The searched parameters' names.
+    lower, upper : numpy.ndarray, shape (dim,)
+        The subregion's box.
+    pso : PSOResult
+        The subregion's PSO run (best point, cost, the whole history).
+
+    Attributes
+    ----------
+    index : int
+        As above.
+    names : tuple of str
+        As above.
+    lower, upper : numpy.ndarray
+        As above.
+    pso : PSOResult
+        As above.
+    best_position : numpy.ndarray, shape (dim,)
+        The subregion's best point (property).
+    best_cost : float
+        Its cost (inf if every evaluation failed; property).
+    best_gains : dict of str to float
+        The best point by name (property).
+    n_evaluations : int
+        The objective's rows evaluated (property).
+    history : numpy.ndarray, shape (max_iter + 1,)
+        Best cost after the initial evaluation and after each iteration (property).
+    bounds : list of list of float
+        ``[[lo, hi], ...]`` per parameter (property).
+
+    Examples
+    --------
+    >>> from adaptquad.tuning import TuningSpec, run_tuning
+    >>> spec = TuningSpec(names=["a", "b"], lower=[-1, -1], upper=[1, 1], k=2,
+    ...                   n_particles=4, max_iter=10, seed=1)
+    >>> sub = run_tuning(spec, lambda X, pbest: ((X - 0.3) ** 2).sum(axis=1)).subregions[0]
+    >>> sub.index, sub.bounds, sub.n_evaluations, sub.history.shape
+    (0, [[-1.0, 0.0], [-1.0, 0.0]], 44, (11,))
+    >>> sub.best_gains, round(sub.best_cost, 6)  # the corner nearest (0.3, 0.3)
+    ({'a': 0.0, 'b': 0.0}, 0.18)
+    """
 
     index: int
     names: tuple[str, ...]
@@ -256,14 +406,17 @@ class SubregionResult:
 
     @property
     def best_position(self) -> np.ndarray:
+        """The subregion's best point, shape (dim,)."""
         return self.pso.x
 
     @property
     def best_cost(self) -> float:
+        """The best point's cost (inf if every evaluation failed)."""
         return float(self.pso.fun)
 
     @property
     def n_evaluations(self) -> int:
+        """The objective's rows evaluated in this subregion."""
         return int(self.pso.nfev)
 
     @property
@@ -273,13 +426,17 @@ class SubregionResult:
 
     @property
     def best_gains(self) -> dict[str, float]:
+        """The best point as name -> value."""
         return {n: float(v) for n, v in zip(self.names, self.pso.x, strict=True)}
 
     @property
     def bounds(self) -> list[list[float]]:
+        """The subregion's box as ``[[lo, hi], ...]``, one pair per parameter."""
         return [[float(a), float(b)] for a, b in zip(self.lower, self.upper, strict=True)]
 
     def to_json_dict(self, *, full: bool = True) -> dict[str, Any]:
+        """JSON-ready record (``full``: that of ``subregions/NNNN.json``; else the entry in
+        ``result.json``)."""
         d: dict[str, Any] = {
             "index": self.index,
             "bounds": self.bounds,
@@ -299,7 +456,56 @@ class SubregionResult:
 
 @dataclass
 class TuningResult:
-    """Global best over the subregions (lowest cost, ties -> lowest index) and all records."""
+    """The global best over the subregions (Remark 2) and every subregion's record.
+
+    The best is the subregion best of lowest cost (ties: the lowest index).
+
+    Parameters
+    ----------
+    best_gains : dict of str to float
+        The global best point by name.
+    best_position : numpy.ndarray, shape (dim,)
+        The same point as an array.
+    best_cost : float
+        Its cost (the objective's value, e.g. J of eq. 31).
+    best_subregion : int
+        The subregion it was found in.
+    n_evaluations : int
+        The objective's rows over all subregions (``n_subregions * n_particles * (max_iter +
+        1)``).
+    seed : int
+        ``spec.seed``.
+    spec : TuningSpec
+        The spec searched.
+    subregions : list of SubregionResult
+        Every subregion's result, by index.
+
+    Attributes
+    ----------
+    best_gains : dict of str to float
+        As above.
+    best_position : numpy.ndarray
+        As above.
+    best_cost : float
+        As above.
+    best_subregion, n_evaluations, seed : int
+        As above.
+    spec : TuningSpec
+        As above.
+    subregions : list of SubregionResult
+        As above.
+
+    Examples
+    --------
+    >>> from adaptquad.tuning import TuningSpec, run_tuning
+    >>> spec = TuningSpec(names=["a", "b"], lower=[-1, -1], upper=[1, 1], k=2,
+    ...                   n_particles=4, max_iter=10, seed=1)
+    >>> result = run_tuning(spec, lambda X, pbest: ((X - 0.3) ** 2).sum(axis=1))
+    >>> result.best_subregion, result.n_evaluations, len(result.subregions)
+    (3, 176, 4)
+    >>> sorted(result.to_json_dict())[:4]
+    ['best_cost', 'best_gains', 'best_position', 'best_subregion']
+    """
 
     best_gains: dict[str, float]
     best_position: np.ndarray
@@ -353,7 +559,33 @@ def run_chunk(task: tuple[TuningSpec, Objective, list[int]]) -> list[SubregionRe
     """Search the subregions ``indices`` of ``spec`` in lockstep (one task of the executor).
 
     Every iteration the chunk's swarms' ``ask()`` are stacked into one matrix, the objective is
-    called once on it, and the costs are split back and told to each swarm.
+    called once on it, and the costs are split back and told to each swarm. Subregion ``i``'s
+    swarm draws from ``spec.seeds()[i]``, so its result does not depend on the chunk.
+
+    Parameters
+    ----------
+    task : tuple of (TuningSpec, callable, list of int)
+        ``(spec, objective, indices)``: the spec, the objective ``objective(X, pbest) ->
+        costs`` (module docstring) and the subregions to search.
+
+    Returns
+    -------
+    list of SubregionResult
+        One per index, in the order of ``indices``.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``objective`` when it does not return one cost per row.
+
+    Examples
+    --------
+    >>> from adaptquad.tuning import TuningSpec, run_chunk
+    >>> spec = TuningSpec(names=["a", "b"], lower=[-1, -1], upper=[1, 1], k=2,
+    ...                   n_particles=4, max_iter=10, seed=1)
+    >>> subs = run_chunk((spec, lambda X, pbest: ((X - 0.3) ** 2).sum(axis=1), [1, 3]))
+    >>> [s.index for s in subs], [round(s.best_cost, 2) for s in subs]
+    ([1, 3], [0.09, 0.0])
     """
     spec, objective, indices = task
     boxes = spec.subregions()
@@ -571,13 +803,23 @@ def run_tuning(
 ) -> TuningResult:
     """Search every subregion of ``spec`` and return the global best (Remark 2).
 
+    The box is split into ``spec.k ** dim`` subregions (:func:`split_box`), each searched by
+    the paper's PSO (eqs. 32-39, :class:`~adaptquad.pso.ParticleSwarm`, ``spec.max_iter``
+    iterations of ``spec.n_particles``) with its own seed; the best of the subregion bests is
+    the result. Chunks of ``spec.chunk_size`` subregions are the executor's tasks; the
+    result does not depend on the executor, the chunking or a resume (module docstring).
+    ``out_dir`` follows the output-folder protocol of :mod:`adaptquad.outdir` (manifest, lock,
+    ``force`` replaces the content). Every checkpoint file carries the SHA-256 of the spec's
+    identity and is verified on load against the spec and against its own arrays.
+
     Parameters
     ----------
     spec : TuningSpec
+        What to search (box, subregions, PSO settings, seed).
     objective : callable
         ``objective(X, pbest) -> costs`` (see the module docstring); picklable for process or
         Dask executors.
-    out_dir : path, optional
+    out_dir : str or path, optional
         Folder for ``spec.json``, ``subregions/`` and ``result.json``. If it already holds a
         run of the same spec (``chunk_size`` aside), finished subregions are loaded, not rerun.
     executor : Executor, optional
@@ -587,7 +829,7 @@ def run_tuning(
     progress : callable, optional
         ``progress(n_done, n_total)`` after each finished subregion (``n_done`` counts
         subregions loaded from ``out_dir`` too).
-    force : bool
+    force : bool, default False
         Delete everything in ``out_dir`` first (a previous run of any spec) instead of
         resuming or raising.
     warn : callable, optional
@@ -595,18 +837,40 @@ def run_tuning(
         spec): they are recomputed. Default: :func:`warnings.warn` with
         :class:`~adaptquad.errors.AdaptquadWarning` (the CLI prints it as one line).
 
-    ``out_dir`` follows the output-folder protocol of :mod:`adaptquad.outdir` (manifest, lock,
-    ``force`` replaces the content). Every checkpoint file carries the SHA-256 of the spec's
-    identity and is verified on load against the spec and against its own arrays.
+    Returns
+    -------
+    TuningResult
+        The global best and every subregion's record (also ``out_dir/result.json``).
 
     Raises
     ------
+    ConfigError
+        ``spec`` unless it is a TuningSpec; ``objective`` when it does not return one cost
+        per row.
     ResultExistsError
         ``out_dir`` holds a run of a different spec (or another command's results) and
         ``force`` is false; :class:`~adaptquad.errors.FolderInUseError` if another run is
         writing it.
     KeyboardInterrupt
         Re-raised after the executor's tasks are stopped; finished subregions stay on disk.
+
+    See Also
+    --------
+    adaptquad.objective.tune_scenario : This search on a scenario's flights.
+    load_tuning : Load a finished run from its folder.
+
+    Examples
+    --------
+    >>> from adaptquad.tuning import TuningSpec, run_tuning
+    >>> spec = TuningSpec(names=["a", "b"], lower=[-1, -1], upper=[1, 1], k=2,
+    ...                   n_particles=4, max_iter=10, seed=1)
+    >>> def objective(X, pbest):  # the swarms' rows (n, 2) -> n costs
+    ...     return ((X - 0.3) ** 2).sum(axis=1)
+    >>> result = run_tuning(spec, objective)
+    >>> result.n_evaluations  # 4 subregions x 4 particles x (1 + 10 iterations)
+    176
+    >>> {k: round(v, 1) for k, v in result.best_gains.items()}, result.best_cost < 1e-3
+    ({'a': 0.3, 'b': 0.3}, True)
     """
     if not isinstance(spec, TuningSpec):
         raise ConfigError("spec", type(spec).__name__, "must be a TuningSpec")
@@ -667,7 +931,38 @@ def _run_tuning(spec, objective, folder, executor, progress, force, warn) -> Tun
 
 
 def load_tuning(out_dir: str | os.PathLike[str]) -> TuningResult:
-    """Load a finished run (``spec.json`` and every subregion) from ``out_dir``."""
+    """Load a finished run (``spec.json`` and every subregion) from ``out_dir``.
+
+    Every subregion checkpoint is verified as when a run resumes (module docstring).
+
+    Parameters
+    ----------
+    out_dir : str or path
+        The folder of a :func:`run_tuning` (or ``adaptquad tune``) run of the paper's tuning.
+
+    Returns
+    -------
+    TuningResult
+        As :func:`run_tuning` returned it.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``out_dir``: no or a corrupt ``spec.json``, or a subregion missing, incomplete
+        or not trustworthy.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from adaptquad.tuning import TuningSpec, load_tuning, run_tuning
+    >>> spec = TuningSpec(names=["a", "b"], lower=[-1, -1], upper=[1, 1], k=2,
+    ...                   n_particles=4, max_iter=10, seed=1)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     result = run_tuning(spec, lambda X, pbest: ((X - 0.3) ** 2).sum(axis=1), tmp)
+    ...     loaded = load_tuning(tmp)
+    >>> loaded.best_gains == result.best_gains, loaded.spec == spec
+    (True, True)
+    """
     path = Path(out_dir)
     spec_path = path / "spec.json"
     if not spec_path.is_file():

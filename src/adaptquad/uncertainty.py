@@ -22,17 +22,32 @@ observer model ``"true"`` (the plant's own m, I: sim3's reproduction setting) is
 under uncertainty unless ``oracle_observer = true`` asks for it as an oracle comparison.
 
 Reproducible sampling
----------------------
-Sample ``i`` of seed ``s`` is a function of ``(s, i)`` alone: samples come in fixed blocks of
-:data:`SAMPLE_BLOCK`; block ``c`` draws from ``default_rng(SeedSequence(s, spawn_key=(stream,
-c)))`` one matrix ``U`` of uniforms of shape ``(N_UNIFORMS, SAMPLE_BLOCK)``, one row per
-quantity component in the fixed order of :data:`QUANTITIES` (unused rows are drawn too, so adding
-an uncertain quantity never changes the others' draws), and sample ``i`` is column ``i mod
-SAMPLE_BLOCK`` of its block. Every distribution maps one uniform ``u`` by its inverse CDF. So
-the draws do not depend on how many samples are asked for, on the chunking or on the workers, and
-every gain set or controller compared in one study flies the same samples (common random
-numbers). ``stream`` separates purposes: 0 for studies and held-out validation, 1 for the
-samples a tuner trains on.
+    Sample ``i`` of seed ``s`` is a function of ``(s, i)`` alone: samples come in fixed blocks
+    of :data:`SAMPLE_BLOCK`; block ``c`` draws from ``default_rng(SeedSequence(s,
+    spawn_key=(stream, c)))`` one matrix ``U`` of uniforms of shape ``(N_UNIFORMS,
+    SAMPLE_BLOCK)``, one row per quantity component in the fixed order of :data:`QUANTITIES`
+    (unused rows are drawn too, so adding an uncertain quantity never changes the others'
+    draws), and sample ``i`` is column ``i mod SAMPLE_BLOCK`` of its block. Every distribution
+    maps one uniform ``u`` by its inverse CDF. So the draws do not depend on how many samples
+    are asked for, on the chunking or on the workers, and every gain set or controller compared
+    in one study flies the same samples (common random numbers). ``stream`` separates purposes:
+    0 for studies, 1 for the samples a tuner trains on, 2 for its held-out validation
+    (:mod:`adaptquad.robust`).
+
+Constants
+    ``QUANTITIES``
+        name -> ``(width, kind, unit)`` of every uncertain quantity, in the fixed order of the
+        uniforms' rows: width 1, or 4 for a quantity drawn per channel; kind ``"factor"`` (it
+        multiplies the scenario's value and must be > 0) or ``"value"`` (absolute); the unit as
+        written in ``samples.csv``.
+    ``SAMPLE_BLOCK``
+        64, the samples of one block of uniforms (fixed: changing it changes every draw).
+    ``STREAM_STUDY``, ``STREAM_TRAIN``
+        0 and 1: the streams of studies and of a tuner's training samples (its held-out
+        validation flies stream 2, ``adaptquad.robust.STREAM_VALID``).
+    ``SAMPLINGS``
+        ``("random", "sobol")``: independent draws, or the points of a scrambled Sobol sequence
+        (:func:`sobol_uniforms`, ``tuning.sampling``).
 """
 
 from __future__ import annotations
@@ -52,12 +67,15 @@ __all__ = ["Dist", "parse_dist", "Uncertainty", "QUANTITIES", "SAMPLE_BLOCK", "u
            "draw", "apply_draws", "sample_rows", "STREAM_STUDY", "STREAM_TRAIN",
            "SAMPLINGS", "sobol_uniforms"]
 
+#: Samples per block of uniforms (fixed: changing it changes every draw).
 SAMPLE_BLOCK = 64
+#: The sampling stream of studies.
 STREAM_STUDY = 0
+#: The sampling stream of a tuner's training samples.
 STREAM_TRAIN = 1
 MAX_SAMPLES = 10_000_000
 
-# name -> (width, kind, unit). kind "factor": multiplies a value (> 0); "value": absolute.
+#: name -> (width, kind, unit). kind "factor": multiplies a value (> 0); "value": absolute.
 QUANTITIES: dict[str, tuple[int, str, str]] = {
     "m": (1, "factor", "1 (x vehicle.m)"),
     "Ixx": (1, "factor", "1 (x vehicle.Ixx)"),
@@ -100,7 +118,42 @@ PLANT_QUANTITIES = ("m", "Ixx", "Iyy", "Izz", "b", "d", "Jr")
 # ------------------------------------------------------------------------------ distributions
 @dataclass(frozen=True)
 class Dist:
-    """One distribution: ``kind`` in fixed, uniform, normal (truncated), loguniform."""
+    """One distribution of an uncertain quantity, sampled by its inverse CDF.
+
+    Built by :func:`parse_dist` from the text of an ``[uncertainty]`` entry; ``str(dist)`` is
+    that text again (``"uniform(0.7, 1.3)"``).
+
+    Parameters
+    ----------
+    kind : {"fixed", "uniform", "normal", "loguniform"}
+        The family: a constant, uniform on [lo, hi], normal truncated to [lo, hi], or
+        log-uniform on [lo, hi] (lo > 0).
+    params : tuple of float
+        ``(v,)`` for fixed, ``(lo, hi)`` for uniform and loguniform, ``(mean, std, lo, hi)``
+        for normal; in the quantity's unit (a factor, degrees, ...).
+
+    Attributes
+    ----------
+    kind : str
+        As above.
+    params : tuple of float
+        As above.
+    lo, hi : float
+        The smallest and largest value it can return (properties).
+    is_fixed : bool
+        Whether it returns one value only (property).
+
+    Examples
+    --------
+    >>> from adaptquad.uncertainty import parse_dist
+    >>> d = parse_dist("uncertainty.m", "uniform(0.7, 1.3)")
+    >>> d.kind, d.params, d.lo, d.hi, d.is_fixed
+    ('uniform', (0.7, 1.3), 0.7, 1.3, False)
+    >>> d.ppf([0.0, 0.5]).tolist(), round(d.mean(), 12)
+    ([0.7, 1.0], 1.0)
+    >>> str(parse_dist("uncertainty.b", "normal(1, 0.05, 0.8, 1.2)"))
+    'normal(1.0, 0.05, 0.8, 1.2)'
+    """
 
     kind: str
     params: tuple
@@ -117,10 +170,13 @@ class Dist:
 
     @property
     def is_fixed(self) -> bool:
-        return self.kind == "fixed" or self.lo == self.hi
+        """Whether the distribution returns one value only (fixed, lo == hi, or a normal of
+        standard deviation 0)."""
+        return (self.kind == "fixed" or self.lo == self.hi
+                or (self.kind == "normal" and self.params[1] == 0.0))
 
     def ppf(self, u: np.ndarray) -> np.ndarray:
-        """The value for uniforms ``u`` in [0, 1) (inverse CDF)."""
+        """The values for uniforms ``u`` in [0, 1) (inverse CDF), an array of ``u``'s shape."""
         u = np.asarray(u, dtype=float)
         k, p = self.kind, self.params
         if k == "fixed":
@@ -164,8 +220,40 @@ _SPEC = re.compile(r"^\s*([a-z]+)\s*\((.*)\)\s*$")
 
 
 def parse_dist(field: str, value: Any) -> Dist:
-    """A :class:`Dist` from ``"uniform(lo, hi)"``, ``"normal(mean, std, lo, hi)"``,
-    ``"loguniform(lo, hi)"``, ``"fixed(v)"`` or a plain number (fixed)."""
+    """Parse the distribution of an ``[uncertainty]`` entry.
+
+    Parameters
+    ----------
+    field : str
+        The field's name for error messages (``"uncertainty.m"``).
+    value : str or float
+        ``"uniform(lo, hi)"``, ``"normal(mean, std, lo, hi)"`` (truncated to [lo, hi]),
+        ``"loguniform(lo, hi)"``, ``"fixed(v)"`` or a plain number (fixed).
+
+    Returns
+    -------
+    Dist
+        The distribution, its parameters as floats.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``field``: an unknown form, a wrong number of arguments, a non-finite one,
+        ``lo > hi``, a loguniform with lo <= 0, a normal with std < 0 or whose interval holds no
+        probability.
+
+    Examples
+    --------
+    >>> from adaptquad.uncertainty import parse_dist
+    >>> parse_dist("uncertainty.roll_deg", "uniform(-15, 15)")
+    Dist(kind='uniform', params=(-15.0, 15.0))
+    >>> parse_dist("uncertainty.z_m", 0.2)
+    Dist(kind='fixed', params=(0.2,))
+    >>> parse_dist("uncertainty.m", "uniform(1.3, 0.7)")
+    Traceback (most recent call last):
+        ...
+    adaptquad.errors.ConfigError: uncertainty.m = 'uniform(1.3, 0.7)': needs lo <= hi
+    """
     allowed = ('a number or "uniform(lo, hi)", "normal(mean, std, lo, hi)", '
                '"loguniform(lo, hi)", "fixed(v)"')
     if isinstance(value, bool):
@@ -209,9 +297,74 @@ def parse_dist(field: str, value: Any) -> Dist:
 # ------------------------------------------------------------------------------ the section
 @dataclass(frozen=True)
 class Uncertainty:
-    """The ``[uncertainty]`` section: a distribution string (or number) per quantity; ``None``
-    (absent) keeps the scenario's value. ``seed``: default seed of studies; ``oracle_observer``:
-    allow observer model "true" (the drawn plant) as an explicitly labelled oracle."""
+    """The ``[uncertainty]`` section of a scenario: a distribution per uncertain quantity.
+
+    Each quantity is a distribution string (:func:`parse_dist`) or a number (fixed); ``None``
+    (absent) keeps the scenario's value. Plant quantities are factors on the vehicle's values,
+    the initial state absolute values (replacing ``[initial]``), the disturbance an amplitude
+    factor and a phase shift per channel of the exosystem (eq. 44); see the module docstring.
+
+    Parameters
+    ----------
+    m, Ixx, Iyy, Izz, b, d, Jr : str or float, optional
+        Factors on the true plant's mass, inertias, thrust and drag constants and rotor
+        inertia (> 0 everywhere).
+    x_m, y_m, z_m : str or float, optional
+        The initial position [m].
+    roll_deg, pitch_deg, yaw_deg : str or float, optional
+        The initial attitude [deg] (roll and pitch within (-90, 90)).
+    vx_m_s, vy_m_s, vz_m_s : str or float, optional
+        The initial velocity [m/s].
+    roll_rate_deg_s, pitch_rate_deg_s, yaw_rate_deg_s : str or float, optional
+        The initial Euler rates [deg/s].
+    disturbance_amplitude : str or float, optional
+        A factor on each 2x2 block of ``disturbance.chi0``, drawn per channel.
+    disturbance_phase_rad : str or float, optional
+        A phase shift [rad] of each block, drawn per channel (needs undamped oscillator
+        blocks in ``disturbance.A``).
+    schedule_factor : str or float, optional
+        A factor on every factor of the ``[plant]`` parameter schedule.
+    seed : int, default 0
+        The default seed of studies and of the held-out validation.
+    oracle_observer : bool, default False
+        Allow ``observer.model = "true"`` (the drawn plant handed to the observer) as an
+        explicitly labelled oracle; refused otherwise when the plant is drawn.
+
+    Attributes
+    ----------
+    m, Ixx, Iyy, Izz, b, d, Jr, x_m, y_m, z_m, roll_deg, pitch_deg, yaw_deg : str, float or None
+        As given, a distribution normalised to its canonical text (``"uniform(0.7, 1.3)"``).
+    vx_m_s, vy_m_s, vz_m_s, roll_rate_deg_s, pitch_rate_deg_s, yaw_rate_deg_s : str, float or None
+        As above.
+    disturbance_amplitude, disturbance_phase_rad, schedule_factor : str, float or None
+        As above.
+    seed : int
+        As above.
+    oracle_observer : bool
+        As above.
+    active : bool
+        Whether any quantity is given (property).
+    draws_plant : bool
+        Whether a true-plant parameter is drawn, not fixed at its factor 1 (property).
+
+    Raises
+    ------
+    ConfigError
+        Naming the field: a bad distribution, a factor that can be <= 0, a roll or pitch
+        reaching 90 degrees, a seed that is not an integer >= 0.
+
+    Examples
+    --------
+    >>> from adaptquad.uncertainty import Uncertainty
+    >>> unc = Uncertainty(m="uniform(0.7, 1.3)", roll_deg=5.0, seed=3)
+    >>> unc.active, unc.draws_plant, sorted(unc.dists())
+    (True, True, ['m', 'roll_deg'])
+    >>> Uncertainty().active
+    False
+    >>> import adaptquad as aq
+    >>> aq.load_scenario("sim3-uncertain").uncertainty.m
+    'uniform(0.7, 1.3)'
+    """
 
     m: Any = None
     Ixx: Any = None
@@ -259,7 +412,8 @@ class Uncertainty:
                               "must be true or false")
 
     def dists(self) -> dict[str, Dist]:
-        """The uncertain quantities (those given), name -> Dist."""
+        """The uncertain quantities (those given), name -> :class:`Dist`, in the order of
+        ``QUANTITIES``."""
         return {n: parse_dist(f"uncertainty.{n}", getattr(self, n)) for n in QUANTITIES
                 if getattr(self, n) is not None}
 
@@ -316,7 +470,43 @@ def _check_ids(ids) -> np.ndarray:
 
 
 def uniforms(seed: int, ids, stream: int = STREAM_STUDY) -> np.ndarray:
-    """The uniforms of samples ``ids``: shape (len(ids), N_UNIFORMS); see the module doc."""
+    """The uniforms of samples ``ids``, independent of which other samples are drawn.
+
+    Sample ``i`` is column ``i mod SAMPLE_BLOCK`` of block ``i // SAMPLE_BLOCK``'s matrix,
+    drawn from ``default_rng(SeedSequence(seed, spawn_key=(stream, block)))`` (module
+    docstring): a function of ``(seed, stream, i)`` alone.
+
+    Parameters
+    ----------
+    seed : int
+        The sampling seed (>= 0).
+    ids : array_like of int, shape (n,)
+        Sample ids in [0, 10,000,000), in any order, repeats allowed.
+    stream : int, default 0
+        The sampling stream (``STREAM_STUDY``, ``STREAM_TRAIN``, 2 for validation).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, N_UNIFORMS)
+        Uniforms in [0, 1): one row per sample, one column per quantity component in the order
+        of ``QUANTITIES`` (28 columns).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``samples`` unless the ids are integers in range.
+
+    Examples
+    --------
+    >>> from adaptquad.uncertainty import uniforms
+    >>> U = uniforms(0, [0, 1, 70])
+    >>> U.shape
+    (3, 28)
+    >>> bool((uniforms(0, [70]) == U[2]).all())  # sample 70 alone: the same uniforms
+    True
+    >>> bool((uniforms(0, [70], stream=1) == U[2]).any())  # another stream: others
+    False
+    """
     ids = _check_ids(ids)
     out = np.empty((ids.size, N_UNIFORMS))
     blocks = ids // SAMPLE_BLOCK
@@ -334,15 +524,44 @@ QMC_BLOCK = 2**32 - 1  # the spawn key of the Sobol points (no block of random o
 
 def sobol_uniforms(unc: Uncertainty, seed: int, n: int, stream: int = STREAM_TRAIN
                    ) -> np.ndarray:
-    """The uniforms of the first ``n`` points of a scrambled Sobol sequence over the
-    components of the quantities that are drawn (not fixed), in the order of
-    :data:`QUANTITIES`: shape (n, N_UNIFORMS); the other rows hold 0.5 (unused).
+    """The uniforms of the first ``n`` points of a scrambled Sobol sequence (quasi-random).
 
-    Point i depends on (seed, stream, i) and on which quantities are drawn, not on n, so the
-    first K points of a longer set are the K points of a shorter one. A prefix of 2^m points
-    is stratified in every drawn component (one point per 1/2^m of each range) and in the
-    leading pairs: the training set of a tuner has its share of hard samples (e.g. heavy
-    vehicles with a strong disturbance) instead of a binomial one.
+    The sequence runs over the components of the quantities that are drawn (not fixed), in
+    the order of ``QUANTITIES``; the other columns hold 0.5 (unused). Point i depends on
+    (seed, stream, i) and on which quantities are drawn, not on n, so the first K points of a
+    longer set are the K points of a shorter one. A prefix of 2^m points is stratified in
+    every drawn component (one point per 1/2^m of each range) and in the leading pairs: the
+    training set of a tuner has its share of hard samples (e.g. heavy vehicles with a strong
+    disturbance) instead of a binomial one (``tuning.sampling = "sobol"``).
+
+    Parameters
+    ----------
+    unc : Uncertainty
+        The section whose drawn quantities span the sequence.
+    seed : int
+        The sampling seed.
+    n : int
+        The number of points (>= 0).
+    stream : int, default 1
+        The sampling stream (``STREAM_TRAIN``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, N_UNIFORMS)
+        Uniforms in [0, 1), one row per point (28 columns).
+
+    Examples
+    --------
+    >>> import adaptquad as aq
+    >>> from adaptquad.uncertainty import sobol_uniforms
+    >>> unc = aq.load_scenario("sim3-uncertain").uncertainty
+    >>> U = sobol_uniforms(unc, 0, 8)
+    >>> U.shape
+    (8, 28)
+    >>> sorted((U[:, 0] * 8).astype(int).tolist())  # column m: one point per eighth
+    [0, 1, 2, 3, 4, 5, 6, 7]
+    >>> bool((sobol_uniforms(unc, 0, 4) == U[:4]).all())  # a prefix of a longer set
+    True
     """
     from scipy.stats import qmc
 
@@ -363,10 +582,51 @@ def sobol_uniforms(unc: Uncertainty, seed: int, n: int, stream: int = STREAM_TRA
 
 def draw(unc: Uncertainty, seed: int, ids, stream: int = STREAM_STUDY,
          sampling: str = "random") -> dict[str, np.ndarray]:
-    """Drawn values of the uncertain quantities of samples ``ids``: name -> (n,) or (n, 4).
+    """The drawn values of the uncertain quantities of samples ``ids``.
 
-    ``sampling = "sobol"``: the samples are the points ``ids`` of :func:`sobol_uniforms`
-    (ids must then be 0 .. n-1), not independent draws."""
+    Each distribution maps its uniform (:func:`uniforms`) by its inverse CDF.
+
+    Parameters
+    ----------
+    unc : Uncertainty
+        The distributions.
+    seed : int
+        The sampling seed.
+    ids : array_like of int, shape (n,)
+        Sample ids.
+    stream : int, default 0
+        The sampling stream.
+    sampling : {"random", "sobol"}, default "random"
+        ``"sobol"``: the samples are the points ``ids`` of :func:`sobol_uniforms` (ids must
+        then be 0 .. n-1), not independent draws.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Per quantity given in ``unc``: shape (n,), or (n, 4) for a quantity drawn per channel
+        (``disturbance_amplitude``, ``disturbance_phase_rad``); factors or absolute values in
+        the quantity's unit (``QUANTITIES``).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``samples`` for bad ids (or ids other than 0 .. n-1 with Sobol sampling),
+        ``sampling`` for an unknown sampling.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> from adaptquad.uncertainty import draw
+    >>> unc = aq.load_scenario("sim3-uncertain").uncertainty
+    >>> values = draw(unc, 0, np.arange(4))
+    >>> values["m"].shape, values["disturbance_phase_rad"].shape
+    ((4,), (4, 4))
+    >>> bool(((0.7 <= values["m"]) & (values["m"] <= 1.3)).all())
+    True
+    >>> bool(draw(unc, 0, [2])["m"][0] == values["m"][2])  # sample 2 alone
+    True
+    """
     if sampling == "sobol":
         ids = _check_ids(ids)
         if not np.array_equal(ids, np.arange(ids.size)):
@@ -387,10 +647,39 @@ def draw(unc: Uncertainty, seed: int, ids, stream: int = STREAM_STUDY,
 
 
 def apply_draws(P: np.ndarray, sc, values: dict[str, np.ndarray]) -> None:
-    """Write drawn values into kernel rows ``P`` (n, N_P) built from ``sc``, in place.
+    """Write drawn values into kernel rows built from ``sc``, in place.
 
     The controller's and the observer's parameters (a_hat(0), the nominal model, the
-    allocation inverse's b, d, Jr) are left as built: only the plant and the initial state move.
+    allocation inverse's b, d, Jr) are left as built: only the plant and the initial state move
+    (relative settling bands follow the drawn initial errors).
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (n, n_params)
+        Kernel parameter rows of ``sc`` (:func:`adaptquad.build_params`), one per sample;
+        modified in place.
+    sc : Scenario
+        The scenario the rows were built from (the vehicle's values the factors multiply).
+    values : dict of str to numpy.ndarray
+        Drawn values, as :func:`draw` returns them for the n samples.
+
+    Returns
+    -------
+    None
+        ``P`` is modified in place.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> from adaptquad.uncertainty import apply_draws, draw
+    >>> sc = aq.load_scenario("sim3-uncertain")
+    >>> values = draw(sc.uncertainty, 0, np.arange(3))
+    >>> P = np.tile(aq.build_params(sc), (3, 1))
+    >>> apply_draws(P, sc, values)
+    >>> summary = aq.simulate_batch(P, sc.replace(**{"simulation.duration_s": 1.0}))
+    >>> summary.status
+    ['ok', 'ok', 'ok']
     """
     from .kernels import names as K
 
@@ -442,11 +731,48 @@ def apply_draws(P: np.ndarray, sc, values: dict[str, np.ndarray]) -> None:
 def sample_rows(sc, ids, seed: int | None = None, stream: int = STREAM_STUDY,
                 base: np.ndarray | None = None, dt: float | None = None,
                 sampling: str = "random") -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Kernel rows for samples ``ids`` of ``sc``'s uncertainty (seed default: the section's).
+    """Kernel rows for samples ``ids`` of ``sc``'s uncertainty, ready to fly.
 
-    Returns ``(P, values)``: rows (n, N_P) and the drawn values (see :func:`draw`, also for
-    ``sampling``). ``base``: a row from :func:`~adaptquad.simulate.build_params` to start from
-    (built if None).
+    :func:`draw` and :func:`apply_draws` on copies of the scenario's row; each sample also gets
+    its own sensor-noise and gust seeds (a function of the scenario's seeds, ``seed``,
+    ``stream`` and the sample), so a sample flies the same signals in any study.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario and its ``[uncertainty]``.
+    ids : array_like of int, shape (n,)
+        Sample ids.
+    seed : int, optional
+        The sampling seed; default ``sc.uncertainty.seed``.
+    stream : int, default 0
+        The sampling stream.
+    base : numpy.ndarray, optional
+        A row of :func:`adaptquad.build_params` to start from; built from ``sc`` if None.
+    dt : float, optional
+        The integration step [s] of the row built when ``base`` is None; default
+        ``simulation.dt_s``.
+    sampling : {"random", "sobol"}, default "random"
+        As for :func:`draw`.
+
+    Returns
+    -------
+    P : numpy.ndarray, shape (n, n_params)
+        One kernel row per sample, for :func:`adaptquad.simulate_batch`.
+    values : dict of str to numpy.ndarray
+        The drawn values (:func:`draw`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import adaptquad as aq
+    >>> from adaptquad.uncertainty import sample_rows
+    >>> sc = aq.load_scenario("sim3-uncertain", {"simulation.duration_s": 1.0})
+    >>> P, values = sample_rows(sc, np.arange(4))
+    >>> P.shape[0], values["roll_deg"].shape
+    (4, (4,))
+    >>> len(aq.simulate_batch(P, sc))
+    4
     """
     from .simulate import build_params
 
