@@ -60,16 +60,18 @@ def test_copies_call_copies():
 
 def test_driver_entries_use_only_their_path():
     _, text = _source("adaptive")
-    for d in (0, 1):
-        for m in (0, 1):
-            blk = _body(text, f"_fly_block__{d}{m}")
-            assert f"_deriv_lanes__{d}{m}(B)" in blk
-            assert f"_ctrl_lanes__{d}(B, t, tc)" in blk
-            assert f"_combine_lanes__{d}(B, h6)" in blk
-            assert f"_prepare_lanes__{d}(B, t)" in blk
-            for f in ("_deriv_lanes", "_ctrl_lanes", "_combine_lanes", "_prepare_lanes"):
-                assert f"{f}(" not in blk  # no dispatcher: it would compile every copy
-            assert f"_fly_block__{d}{m}(B," in _body(text, f"fly_block__{d}{m}")
+    for d in (0, 1):  # one entry per observer structure; m1_used stays an argument
+        blk = _body(text, f"_fly_block__{d}")
+        assert f"_deriv_lanes__{d}(B, m1_used)" in blk
+        assert f"_ctrl_lanes__{d}(B, t, tc)" in blk
+        assert f"_combine_lanes__{d}(B, h6)" in blk
+        assert f"_prepare_lanes__{d}(B, t)" in blk
+        for f in ("_deriv_lanes", "_ctrl_lanes", "_combine_lanes", "_prepare_lanes"):
+            assert f"{f}(" not in blk  # no dispatcher: it would compile every copy
+        assert f"_fly_block__{d}(B," in _body(text, f"fly_block__{d}")
+        assert f"def fly_block__{d}(P, dt, ratio, n_steps, record_every, S, R, order, start, " \
+               "cnt, m1_used):" in text
+    assert "fly_block__00" not in text and "fly_block__11" not in text
 
 
 def test_plan_groups_blocks_by_their_flights():
@@ -96,4 +98,5 @@ def test_plan_groups_blocks_by_their_flights():
         assert used == bool(m1[fl].any())
         seen += fl.tolist()
     assert seen == order.tolist()
-    assert mod.entry(True, False) is mod.fly_block__10
+    assert mod.entry(True, False) is mod.entry(True, True) is mod.fly_block__1
+    assert mod.entry(False, True) is mod.fly_block__0

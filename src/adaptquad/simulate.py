@@ -789,10 +789,9 @@ def simulate(sc: Scenario, gains: dict | None = None, *, sample: int | None = No
     Raises
     ------
     ConfigError
-        The record would not fit in memory (raise ``simulation.record_every``), or ``sample``
-        or ``seed`` is out of range.
-    KeyError
-        A name in ``gains`` that is not a gain of the scenario's controller.
+        The record would not fit in memory (raise ``simulation.record_every``), ``sample``
+        or ``seed`` is out of range, or a name in ``gains`` is neither a gain of the
+        scenario's controller nor a design parameter (or its value is not one number).
 
     See Also
     --------

@@ -241,9 +241,10 @@ def kernel(kind: str = "adaptive") -> types.ModuleType:
 
 def warm(kind: str = "adaptive") -> float:
     """Compile controller ``kind``'s driver (or load it from the cache): flights of no steps
-    with the argument types every caller passes, through the two block entries the built-in
-    scenarios fly (block-diagonal observers, with the plant's or the estimate's model; a dense
-    observer's entry compiles when one first flies). Returns the seconds it took."""
+    with the argument types every caller passes, through the block entry the built-in
+    scenarios fly (block-diagonal observers), with the plant's model and with the live
+    estimate's (a dense observer's entry compiles when one first flies). Returns the seconds
+    it took."""
     import numpy as np
 
     t0 = time.perf_counter()
@@ -253,7 +254,7 @@ def warm(kind: str = "adaptive") -> float:
     P[:, disturbance.P_OBS_BLOCK] = 1.0  # block-diagonal observers (the paper's), the model
     P[1, observer.P_OBS_ON] = 1.0        # the plant's (flight 0) or the live estimate (flight 1)
     P[1, observer.P_OBS_MODEL] = observer.MODEL_ESTIMATE
-    for i in range(2):  # one block each: the two entries every built-in scenario flies
+    for i in range(2):  # one block each: m1_used false and true (one compiled entry)
         mod.fly_batch(P[i:i + 1], 1e-3, 1, 0, 1, S, R)
     return time.perf_counter() - t0
 

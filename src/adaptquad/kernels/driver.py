@@ -142,7 +142,7 @@ def _trig_lanes(B, ts, do_xy, do_ref, after_step_done):
             reference.trig(B, ln, ts)
 
 
-# @specialise: dense, m1_used
+# @specialise: dense
 @njit(**_JIT)
 def _deriv_lanes(B, dense, m1_used):
     """One RK4 stage's derivative of every lane: plant, controller states, observer."""
@@ -280,7 +280,7 @@ def _finalize(B, ln, status, t_end, n_samples, t_final, tc, S):
 # ------------------------------------------------------------------------------------------------
 # One block of W flights
 # ------------------------------------------------------------------------------------------------
-# @specialise: dense, m1_used
+# @specialise: dense
 @njit(**_JIT)
 def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m1_used):
     """Fly the W lanes of B; lane ln < n_valid is flight idx[ln] (rows S[idx[ln]], R[idx[ln]]).
@@ -362,12 +362,14 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m
             _finalize(B, ln, ST_OK, t_final, n_samples, t_final, tc, S[idx[ln]])
 
 
-# @specialise: dense, m1_used
+# @specialise: dense
 @njit(nogil=True, **_JIT)
 def fly_block(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, dense, m1_used):
     """One block: the flights order[start : start + cnt] (cnt <= W; the last one pads the
-    block), without the GIL. The flags are those :func:`plan` gives the block; each value
-    pair is its own compiled entry (``fly_block__01``...), compiled when first flown."""
+    block), without the GIL. The flags are those :func:`plan` gives the block; each value of
+    ``dense`` is its own compiled entry (``fly_block__0``, ``fly_block__1``), compiled when
+    first flown; ``m1_used`` is an argument of both (it only skips four divisions, and a
+    compiled entry of its own cost 7.5 s of a cold start)."""
     B = np.zeros(N_ROWS * W)
     idx = np.empty(W, dtype=np.int64)
     for ln in range(W):
@@ -395,8 +397,9 @@ def plan(P):
 
 
 def entry(dense, m1_used):
-    """The compiled entry :func:`fly_block` for the flags of a block."""
-    return globals()[f"fly_block__{int(bool(dense))}{int(bool(m1_used))}"]
+    """The compiled entry of :func:`fly_block` for the flags of a block (one per ``dense``;
+    it takes ``m1_used`` as its last argument)."""
+    return globals()[f"fly_block__{int(bool(dense))}"]
 
 
 def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
@@ -414,7 +417,7 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
     a first run compiles only the paths its flights take.
     """
     order, blocks = plan(P)
-    runs = [(entry(d, m), start, cnt) for start, cnt, d, m in blocks]
+    runs = [(entry(d, m), start, cnt, m) for start, cnt, d, m in blocks]
     threads = min(numba.get_num_threads(), len(runs))
     nxt = itertools.count()
     errors = []
@@ -424,8 +427,8 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
             for bi in iter(nxt.__next__, None):
                 if bi >= len(runs) or errors:
                     return
-                f, start, cnt = runs[bi]
-                f(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt)
+                f, start, cnt, m1_used = runs[bi]
+                f(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, m1_used)
         except BaseException as e:  # noqa: BLE001 - re-raised in the calling thread
             errors.append(e)
 
