@@ -17,10 +17,11 @@
    of the completed ones after the first lap (recorded flights).
 
 Parts 1 and 3 also fly the **tuned gains**: the chosen point of the best validated run of the
-default method (``de``) in ``bench/tuning_study_2026-12-15.json`` (the tuning study of
-2026-12-15, before the observer was in the search; tuned on ``sim3-uncertain``:
-Lambda, Gamma1, K_D, the observer's pole and model, the anti-windup mode, the rotor priority;
-docs/tuning.md), on the same plants.
+default method (``de``, 2 starts) in ``bench/tuning_study_results.json`` (the tuning study of
+2026-12-22, tuned on ``sim3-uncertain`` on eq. 6: Lambda, Gamma1, K_D and the five design
+choices, the observer on or off among them; docs/tuning.md), on the same plants, written into
+the scenarios by ``adaptquad.api.gain_overrides``. (Until 2026-12-22 they were those of
+``bench/tuning_study_2026-12-15.json``, before the observer was in the search.)
 
 ``--only figure8`` runs part 4 alone.
 """
@@ -71,20 +72,15 @@ def tuned_gains() -> tuple[str, dict]:
     """(label, scenario overrides) of the tuned gains (see the module's docstring)."""
     from pathlib import Path
 
-    from adaptquad.simulate import design_choice
+    from adaptquad.api import gain_overrides
+    from adaptquad.scenario import load_scenario
 
-    study = Path(__file__).with_name("tuning_study_2026-12-15.json")
+    study = Path(__file__).with_name("tuning_study_results.json")
     runs = json.loads(study.read_text())["runs"]
-    best = min((r for r in runs if r["method"] == "de"), key=lambda r: r["validated_mean"])
-    g = best["chosen_gains"]
-    over = {"gains.lambda": g["lambda"], "gains.gamma1": g["gamma1"], "gains.k_d": g["k_d"]}
-    if "observer.pole" in g:
-        over["observer.poles"] = [-g["observer.pole"]] * 2
-        over["observer.structure"] = "two-gain"
-    for name in ("observer.model", "adaptation.antiwindup", "rotors.priority"):
-        if name in g:
-            over[name] = design_choice(name, g[name])
-    return f"tuned (de, seed {best['seed']})", over
+    best = min((r for r in runs if r["method"] == "de, 2 starts (default)"),
+               key=lambda r: r["validated_mean"])
+    over = gain_overrides(load_scenario("sim3-uncertain"), best["chosen_gains"])
+    return f"tuned (de, 2 starts, seed {best['seed']})", over
 
 
 def _flight(sc) -> dict:

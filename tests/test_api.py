@@ -265,3 +265,14 @@ def test_tune_writes_the_tuned_scenario(tmp_path):
     finally:
         mp.undo()
     assert res["best_gains"]["lambda"] == 0.0 and not (tmp_path / "p" / "tuned.toml").exists()
+
+
+def test_gain_overrides_are_what_apply_gains_applies():
+    from adaptquad.api import gain_overrides
+
+    sc = load_scenario("sim3-uncertain")
+    g = {"lambda": 4.3, "k_d.phi": 0.2, "observer.pole": 2.5, "observer.enabled": 0.3}
+    over = gain_overrides(sc, g)
+    assert over["observer.enabled"] is False and over["observer.poles"] == [-2.5, -2.5]
+    assert over["gains.k_d"] == [0.5686, 0.2, 0.5686, 0.5686]
+    assert scenario_to_dict(sc.replace(**over)) == scenario_to_dict(aq.apply_gains(sc, g))

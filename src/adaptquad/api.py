@@ -258,6 +258,12 @@ def apply_gains(sc: Scenario, gains: Mapping[str, float]) -> Scenario:
     >>> tuned.observer.enabled
     False
     """
+    return sc.replace(**gain_overrides(sc, gains))
+
+
+def gain_overrides(sc: Scenario, gains: Mapping[str, float]) -> dict[str, Any]:
+    """The dotted field overrides (``Scenario.replace``, ``--set``) that :func:`apply_gains`
+    applies: e.g. ``{"gains.lambda": [5.2] * 4, "observer.enabled": False}``."""
     from .scenario import DESIGN_NAMES, OUTPUTS
     from .simulate import design_choice
 
@@ -285,4 +291,4 @@ def apply_gains(sc: Scenario, gains: Mapping[str, float]) -> Scenario:
         else:
             vec = [float(v)] * 4
         overrides[key] = vec
-    return sc.replace(**overrides)
+    return overrides
