@@ -98,5 +98,4 @@ def test_plan_groups_blocks_by_their_flights():
         assert used == bool(m1[fl].any())
         seen += fl.tolist()
     assert seen == order.tolist()
-    assert mod.entry(True, False) is mod.entry(True, True) is mod.fly_block__1
-    assert mod.entry(False, True) is mod.fly_block__0
+    assert mod.entry(True) is mod.fly_block__1 and mod.entry(False) is mod.fly_block__0

@@ -265,13 +265,14 @@ def gain_overrides(sc: Scenario, gains: Mapping[str, float]) -> dict[str, Any]:
     """The dotted field overrides (``Scenario.replace``, ``--set``) that :func:`apply_gains`
     applies: e.g. ``{"gains.lambda": [5.2] * 4, "observer.enabled": False}``."""
     from .scenario import DESIGN_NAMES, OUTPUTS
-    from .simulate import design_choice
+    from .simulate import check_gain_names, design_choice
 
-    kind = sc.controller.kind
-    section = "gains" if kind == "adaptive" else kind
+    gains = dict(gains)
+    check_gain_names(sc, list(gains), "gains")
+    section = "gains" if sc.controller.kind == "adaptive" else sc.controller.kind
     current = sc.controller_gains()
     overrides: dict[str, Any] = {}
-    for name, v in dict(gains).items():
+    for name, v in gains.items():
         if name in DESIGN_NAMES:
             if name == "observer.pole":
                 overrides["observer.poles"] = [-float(v), -float(v)]
@@ -280,10 +281,6 @@ def gain_overrides(sc: Scenario, gains: Mapping[str, float]) -> dict[str, Any]:
             overrides[name] = (choice == "on") if name == "observer.enabled" else choice
             continue
         base, _, out = name.partition(".")
-        if base not in current or (out and out not in OUTPUTS):
-            raise ConfigError("gains", name, f"not a gain of the {kind} controller "
-                              f"({', '.join(current)}, optionally .z/.phi/.theta/.psi) nor a "
-                              f"design parameter ({', '.join(DESIGN_NAMES)})")
         key = f"{section}.{base}"
         vec = list(overrides.get(key, current[base]))
         if out:

@@ -937,7 +937,7 @@ def simulate_batch(P: np.ndarray, sc: Scenario, dt: float | None = None,
         raise ConfigError("control_period", tc, f"must be a whole multiple (>= 1) of the "
                           f"integration step dt = {dt:g} s")
     P = np.asarray(P, dtype=float)
-    width = build_params(sc, dt).shape[0]
+    width = kernel(driver_of(sc)).N_P  # the driver's row layout (build_params' width)
     if P.ndim != 2 or P.shape[1] != width:
         raise ConfigError("P", f"shape {P.shape}", f"must be (n, {width}): rows of "
                           f"build_params for this scenario (controller.kind = "

@@ -240,22 +240,19 @@ def kernel(kind: str = "adaptive") -> types.ModuleType:
 
 
 def warm(kind: str = "adaptive") -> float:
-    """Compile controller ``kind``'s driver (or load it from the cache): flights of no steps
+    """Compile controller ``kind``'s driver (or load it from the cache): a flight of no steps
     with the argument types every caller passes, through the block entry the built-in
-    scenarios fly (block-diagonal observers), with the plant's model and with the live
-    estimate's (a dense observer's entry compiles when one first flies). Returns the seconds
-    it took."""
+    scenarios fly (block-diagonal observers; the live-estimate model is a run-time argument
+    of it; a dense observer's entry compiles when one first flies). Returns the seconds it
+    took."""
     import numpy as np
 
     t0 = time.perf_counter()
     mod = kernel(kind)
     S, R = mod.empty_outputs(1, 0)
-    P = np.zeros((2, mod.N_P))
-    P[:, disturbance.P_OBS_BLOCK] = 1.0  # block-diagonal observers (the paper's), the model
-    P[1, observer.P_OBS_ON] = 1.0        # the plant's (flight 0) or the live estimate (flight 1)
-    P[1, observer.P_OBS_MODEL] = observer.MODEL_ESTIMATE
-    for i in range(2):  # one block each: m1_used false and true (one compiled entry)
-        mod.fly_batch(P[i:i + 1], 1e-3, 1, 0, 1, S, R)
+    P = np.zeros((1, mod.N_P))
+    P[:, disturbance.P_OBS_BLOCK] = 1.0  # a block-diagonal observer (the paper's)
+    mod.fly_batch(P, 1e-3, 1, 0, 1, S, R)
     return time.perf_counter() - t0
 
 

@@ -396,9 +396,9 @@ def plan(P):
     return order, blocks
 
 
-def entry(dense, m1_used):
-    """The compiled entry of :func:`fly_block` for the flags of a block (one per ``dense``;
-    it takes ``m1_used`` as its last argument)."""
+def entry(dense):
+    """The compiled entry of :func:`fly_block` for a block's observer structure (``m1_used`` is
+    its last argument)."""
     return globals()[f"fly_block__{int(bool(dense))}"]
 
 
@@ -417,7 +417,7 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
     a first run compiles only the paths its flights take.
     """
     order, blocks = plan(P)
-    runs = [(entry(d, m), start, cnt, m) for start, cnt, d, m in blocks]
+    runs = [(entry(d), start, cnt, m) for start, cnt, d, m in blocks]
     threads = min(numba.get_num_threads(), len(runs))
     nxt = itertools.count()
     errors = []
