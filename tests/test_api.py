@@ -178,7 +178,7 @@ def test_scenario_base(tmp_path):
     with pytest.raises(ConfigError, match="cycle"):
         aq.load_scenario(tmp_path / "c.toml")
     (tmp_path / "e.toml").write_text('base = "missing.toml"\n')
-    with pytest.raises(ConfigError, match="no such file"):
+    with pytest.raises(ConfigError, match=r"^base = 'missing.toml': no such file"):
         aq.load_scenario(tmp_path / "e.toml")
 
 

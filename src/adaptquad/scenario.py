@@ -1645,6 +1645,9 @@ def _on_base(data: dict, base_dir: Path | None, seen: tuple) -> dict:
     if src not in builtin_names():
         p = Path(src)
         src = str(base_dir / p if base_dir is not None and not p.is_absolute() else p)
+        if not Path(src).is_file():
+            raise ConfigError("base", data["base"], f"no such file ({src}) and not a built-in "
+                              f"scenario ({', '.join(builtin_names())})")
         key = str(Path(src).resolve())
     else:
         key = src
