@@ -1,4 +1,4 @@
-"""adaptquad.kernels.inlining: numba's inline="always" with one scope per inlining.
+"""adaptquad.kernels.inlining: numba's inline="always" without copying the fresh callee IR.
 
 The patch must change how long a compilation takes, never what it computes: the same functions
 compiled with and without it give the same bits, it applies only to adaptquad's functions, and it
@@ -68,6 +68,7 @@ def test_same_bits_with_and_without_the_patch(monkeypatch):
     ours = _run(_compile("adaptquad._probe_inlining"))
     assert calls, "the shared-scope copy was not used for an adaptquad function"
     assert "__deepcopy__" not in vars(ir.Scope)  # restored after each inlining
+    assert "__deepcopy__" not in vars(ir.Block)
     # the same source compiled by numba's own inliner (the patch bypassed)
     w = inline_closurecall.InlineWorker
     monkeypatch.setattr(w, "inline_function", w.inline_function.__wrapped__)

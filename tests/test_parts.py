@@ -100,6 +100,30 @@ def test_drivers_compile_side_by_side(monkeypatch):
         kernels.compile_drivers(["nope"])
 
 
+
+def test_drivers_compile_in_background(monkeypatch):
+    """compile_in_background: returns at once, the worker makes each driver ready in turn (noted
+    as it is), wait() loads them here; cancel() stops the worker and wait() still delivers
+    (compiling here what the worker did not); unknown kinds fail at once."""
+    monkeypatch.setattr(kernels, "_loaded", {})
+    said = []
+    bg = kernels.compile_in_background(["pid", "lqr"], log=said.append)
+    assert bg._proc is not None and bg._proc.is_alive()  # the worker runs; this call returned
+    took = bg.wait()
+    assert sorted(took) == ["lqr", "pid"] and all(t >= 0.0 for t in took.values())
+    assert [m.split(" (")[0] for m in said] == ["kernel driver 'pid' ready",
+                                                "kernel driver 'lqr' ready"]
+    assert sorted(kernels._loaded) == ["lqr", "pid"]
+    assert bg.wait() == took  # a second wait has nothing left to do
+    monkeypatch.setattr(kernels, "_loaded", {})
+    bg = kernels.compile_in_background(["smc"])
+    bg.cancel()
+    assert bg._proc is None
+    assert sorted(bg.wait()) == ["smc"] and "smc" in kernels._loaded
+    assert kernels.compile_in_background(["smc"])._proc is None  # loaded here: no worker
+    with pytest.raises(ValueError, match="unknown controller kind 'nope'"):
+        kernels.compile_in_background(["nope"])
+
 TOY = '''
 """A toy controller: PD on the nominal model, written outside the package."""
 from numba import njit

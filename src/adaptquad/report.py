@@ -174,7 +174,7 @@ def reproduce(out_dir: str | Path = "reproduction", quick: bool = False, progres
 def _reproduce(out: Path, quick: bool, progress: bool, budget: Tuning | None,
                settings: tuple[int, ...], workers: int | None) -> Path:
     from . import plots
-    from .kernels import compile_drivers
+    from .kernels import compile_drivers, compile_in_background
     from .objective import tune_scenario
     from .simulate import simulate
 
@@ -186,9 +186,11 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Tuning | None,
     bar = _Progress(total=11 + 2 * len(settings), enabled=progress)
     started = time.time()
     sections: list[str] = []
+    # the baselines fly only in the last section: with an empty cache their drivers compile in
+    # a worker process while this one flies the rest (about 20 s of a cold start, not 50)
+    baselines = compile_in_background(REPORT_CONTROLLERS[1:], log=bar.note)
     try:
-        # every controller's driver, compiled side by side (with an empty cache: once, ~2 min)
-        compile_drivers(REPORT_CONTROLLERS, workers=workers, log=bar.note)
+        compile_drivers(REPORT_CONTROLLERS[:1], log=bar.note)
         bar.step("kernels")
         # ---------------- Sim 1 ----------------
         sc1 = _load("sim1")
@@ -274,12 +276,14 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Tuning | None,
         text, tuned = _tuning_section(out, figdir, budget)
         sections.append(text)
         bar.step("tuning beyond the paper")
+        baselines.wait()
         sections.append(_controllers_section(out, figdir, budget, tuned))
         bar.step("controllers")
         plots.save_figure(plots.plot_tracking(r3p), figdir / "sim3_paper_gains_outputs.png")
         plots.save_figure(plots.plot_rotors(r3p), figdir / "sim3_paper_gains_rotors.png")
         bar.step("figures")
     finally:
+        baselines.cancel()
         bar.close()
     text = _report_text(sections, budget, time.time() - started)
     write_atomic(report_path, lambda fh: fh.write(text))

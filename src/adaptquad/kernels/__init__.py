@@ -53,8 +53,8 @@ _BUILTIN = tuple(controllers.names())  # registered on import (so in every worke
 
 _HERE = Path(__file__).resolve().parent
 # the parts every driver is compiled from; a variant's module counts only in its own drivers
-_PARTS = ("__init__", "layout", "plant", "reference", "disturbance", "observer", "index",
-          "driver", "controllers/defaults")
+_PARTS = ("__init__", "inlining", "layout", "plant", "reference", "disturbance", "observer",
+          "index", "driver", "controllers/defaults")
 _MARK = "import adaptquad.kernels.controllers.adaptive as C  # @controller"
 # variants: [plant] dynamics -> the plant module the driver flies (eq. 6 is "paper"), and
 # whether the reference is the outputs' (the paper's) or a 3-D position trajectory's
@@ -282,6 +282,87 @@ def compile_drivers(kinds=None, workers: int | None = None, log=None) -> dict[st
     return took
 
 
+def _warm_each(kinds, conn) -> None:
+    """A background compilation's worker: warm each driver in turn, sending (kind, seconds) or
+    (kind, None) when it failed (the waiting process then compiles that one itself)."""
+    for k in kinds:
+        try:
+            conn.send((k, warm(k)))
+        except BaseException:  # noqa: BLE001 - reported as a failure, compiled again by wait()
+            conn.send((k, None))
+    conn.close()
+
+
+class BackgroundCompile:
+    """Drivers compiling in one worker process while this process goes on
+    (:func:`compile_in_background`)."""
+
+    def __init__(self, kinds, log=None):
+        import multiprocessing
+        import threading
+
+        from ..parallel import _mp_context
+
+        self.kinds = list(kinds)
+        self.took: dict[str, float] = {}
+        self._log = log
+        for k in self.kinds:  # unknown kinds and variants fail here, not in the worker
+            controllers.module(_split(k)[0])
+        todo = [k for k in self.kinds if k not in _loaded and _split(k)[0] in _BUILTIN]
+        self._proc = self._reader = None
+        if not todo:
+            return
+        ctx = _mp_context()
+        recv, send = multiprocessing.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_warm_each, args=(todo, send), daemon=True,
+                                 name="adaptquad-compile")
+        self._proc.start()
+        send.close()
+
+        def read() -> None:  # notes each driver as it is ready
+            while True:
+                try:
+                    k, dt = recv.recv()
+                except (EOFError, OSError):
+                    return
+                if dt is not None:
+                    self.took[k] = dt
+                    if self._log is not None:
+                        self._log(f"kernel driver {k!r} ready ({dt:.0f} s, in the background)")
+
+        self._reader = threading.Thread(target=read, daemon=True)
+        self._reader.start()
+
+    def wait(self) -> dict[str, float]:
+        """Block until the worker has finished, then load every driver here (compiling any the
+        worker did not deliver). Returns the seconds each took (in the worker when it compiled
+        there)."""
+        if self._proc is not None:
+            self._proc.join()
+            self._reader.join()
+            self._proc = None
+        for k in self.kinds:
+            dt = warm(k)
+            self.took.setdefault(k, dt)
+        return dict(self.took)
+
+    def cancel(self) -> None:
+        """Stop the worker (what it finished stays in the cache)."""
+        if self._proc is not None:
+            self._proc.terminate()
+            self._proc.join()
+            self._proc = None
+
+
+def compile_in_background(kinds, log=None) -> BackgroundCompile:
+    """Start compiling the drivers ``kinds`` (:func:`kernel` keys) one after the other in a
+    worker process, and return at once; :meth:`BackgroundCompile.wait` before flying them.
+    For a job that needs some drivers only later (``adaptquad reproduce`` flies the baselines
+    last): their compilation then runs beside the job's own work instead of before it.
+    ``log(message)`` reports each driver as it is ready (from a thread of this process)."""
+    return BackgroundCompile(kinds, log)
+
+
 def _prune(d: Path, stem: str, keep: Path) -> None:
     """Remove all but the newest generated drivers of ``stem`` and their numba cache files."""
     old = sorted((p for p in d.glob(f"adaptquad_driver_{stem}_" + "[0-9a-f]" * 16 + ".py")
@@ -295,6 +376,6 @@ def _prune(d: Path, stem: str, keep: Path) -> None:
                 pass
 
 
-__all__ = ["kernel", "warm", "compile_drivers", "cache_dir", "driver_key", "PLANTS",
-           "REFERENCES", "layout", "plant", "rigid", "reference", "tracking", "disturbance",
-           "observer", "index", "controllers"]
+__all__ = ["kernel", "warm", "compile_drivers", "compile_in_background", "BackgroundCompile",
+           "cache_dir", "driver_key", "PLANTS", "REFERENCES", "layout", "plant", "rigid",
+           "reference", "tracking", "disturbance", "observer", "index", "controllers"]
