@@ -186,11 +186,13 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Tuning | None,
     bar = _Progress(total=11 + 2 * len(settings), enabled=progress)
     started = time.time()
     sections: list[str] = []
-    # the baselines fly only in the last section: with an empty cache their drivers compile in
-    # a worker process while this one flies the rest (about 20 s of a cold start, not 50)
-    baselines = compile_in_background(REPORT_CONTROLLERS[1:], log=bar.note)
+    baselines = None
     try:
-        compile_drivers(REPORT_CONTROLLERS[:1], log=bar.note)
+        compile_drivers(REPORT_CONTROLLERS[:1], log=bar.note)  # (with an empty cache ~17 s)
+        # the baselines fly only in the last section: their drivers compile in a worker process
+        # while this one flies the rest (started after the adaptive driver, which then has
+        # both cores; the first sections fly single flights, on one)
+        baselines = compile_in_background(REPORT_CONTROLLERS[1:], log=bar.note)
         bar.step("kernels")
         # ---------------- Sim 1 ----------------
         sc1 = _load("sim1")
@@ -283,7 +285,8 @@ def _reproduce(out: Path, quick: bool, progress: bool, budget: Tuning | None,
         plots.save_figure(plots.plot_rotors(r3p), figdir / "sim3_paper_gains_rotors.png")
         bar.step("figures")
     finally:
-        baselines.cancel()
+        if baselines is not None:
+            baselines.cancel()
         bar.close()
     text = _report_text(sections, budget, time.time() - started)
     write_atomic(report_path, lambda fh: fh.write(text))
