@@ -284,7 +284,14 @@ def compile_drivers(kinds=None, workers: int | None = None, log=None) -> dict[st
 
 def _warm_each(kinds, conn) -> None:
     """A background compilation's worker: warm each driver in turn, sending (kind, seconds) or
-    (kind, None) when it failed (the waiting process then compiles that one itself)."""
+    (kind, None) when it failed (the waiting process then compiles that one itself). At the
+    lowest priority: it takes the cycles the job it runs beside leaves idle (its single-flight
+    sections, its Python between batches), and the job waits for it only if it needs a driver
+    before it is ready."""
+    try:
+        os.nice(19)
+    except (AttributeError, OSError):  # (no nice on this platform)
+        pass
     for k in kinds:
         try:
             conn.send((k, warm(k)))
@@ -314,10 +321,16 @@ class BackgroundCompile:
             return
         ctx = _mp_context()
         recv, send = multiprocessing.Pipe(duplex=False)
-        self._proc = ctx.Process(target=_warm_each, args=(todo, send), daemon=True,
-                                 name="adaptquad-compile")
-        self._proc.start()
-        send.close()
+        proc = ctx.Process(target=_warm_each, args=(todo, send), daemon=True,
+                           name="adaptquad-compile")
+        try:
+            proc.start()
+        except OSError:  # no worker process to be had: wait() compiles them here
+            recv.close()
+            return
+        finally:
+            send.close()
+        self._proc = proc
 
         def read() -> None:  # notes each driver as it is ready
             while True:
