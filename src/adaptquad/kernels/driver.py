@@ -193,35 +193,34 @@ def _stage_d(B, which):
 
 @register_jitable(**_CONST)
 def _stage_rows(B, h, first, lo, hi):
-    """After a stage, rows lo..hi-1: acc (+)= c k; yt = y + h k."""
+    """After a stage, rows lo..hi-1: acc (+)= c k; yt = y + h k. The rows of the W lanes are
+    one contiguous run (row r, lane ln at r W + ln), so each region is one loop over
+    (hi - lo) W elements: a single vectorised loop instead of one short loop per row."""
+    n = (hi - lo) * _lanes(B)
     if first:
-        for i in range(lo, hi):
-            for ln in range(_lanes(B)):
-                kk = get(B, DY + i, ln)
-                put(B, ACC + i, ln, kk)
-                put(B, YT + i, ln, get(B, Y + i, ln) + h * kk)
+        for j in range(n):
+            kk = get(B, DY + lo, j)
+            put(B, ACC + lo, j, kk)
+            put(B, YT + lo, j, get(B, Y + lo, j) + h * kk)
     else:
-        for i in range(lo, hi):
-            for ln in range(_lanes(B)):
-                kk = get(B, DY + i, ln)
-                put(B, ACC + i, ln, get(B, ACC + i, ln) + 2.0 * kk)
-                put(B, YT + i, ln, get(B, Y + i, ln) + h * kk)
+        for j in range(n):
+            kk = get(B, DY + lo, j)
+            put(B, ACC + lo, j, get(B, ACC + lo, j) + 2.0 * kk)
+            put(B, YT + lo, j, get(B, Y + lo, j) + h * kk)
 
 
 @register_jitable(**_CONST)
 def _combine_rows(B, h6, lo, hi):
     """After the last stage, rows lo..hi-1: y = y + h6 (k1 + 2 k2 + 2 k3 + k4)."""
-    for i in range(lo, hi):
-        for ln in range(_lanes(B)):
-            put(B, Y + i, ln, get(B, Y + i, ln) + h6 * (get(B, ACC + i, ln) + get(B, DY + i, ln)))
+    for j in range((hi - lo) * _lanes(B)):
+        put(B, Y + lo, j, get(B, Y + lo, j) + h6 * (get(B, ACC + lo, j) + get(B, DY + lo, j)))
 
 
 @register_jitable(**_CONST)
 def _sync_rows(B, lo, hi):
     """yt = y, rows lo..hi-1 of every lane."""
-    for i in range(lo, hi):
-        for ln in range(_lanes(B)):
-            put(B, YT + i, ln, get(B, Y + i, ln))
+    for j in range((hi - lo) * _lanes(B)):
+        put(B, YT + lo, j, get(B, Y + lo, j))
 
 
 @register_jitable(**_CONST)
@@ -240,12 +239,10 @@ def _combine_lanes(B, h6, dense):
     if N_EXT > 0:
         _combine_rows(B, h6, EXT0, EXT1)
     for ln in range(_lanes(B)):
-        plant.after_step(B, ln)  # (e.g. the rigid body's Euler rows of its quaternion)
-    for ln in range(_lanes(B)):
+        plant.after_step(B, ln)  # (e.g. the rigid body's Euler rows of its quaternion: libm)
+    for ln in range(_lanes(B)):  # (one loop: a loop each measured 3 % slower)
         C.after_step(B, ln)
-    for ln in range(_lanes(B)):
         disturbance.advance(B, ln, dense)
-    for ln in range(_lanes(B)):
         index.status(B, ln, C.status(B, ln), N_Y)
     _sync_rows(B, 0, N_Y)
     if N_EXT > 0:
