@@ -5,7 +5,9 @@
 OLD_SRC / NEW_SRC are ``src`` folders (e.g. of a ``git clone`` at the previous release). Each
 subprocess times ``fly_batch`` on 512 sim3 flights (15 s at 1 ms, gains uniform in [0.1, 5]^3,
 seed 0; on eq. 6, or on the plant variant ``--dynamics`` names) after a warm call: 5 repeats,
-median. Old and new alternate, so drifting load hits both.
+median. Old and new alternate, so drifting load hits both. ``--new-set FIELD=VALUE`` (repeatable)
+changes the new tree's scenario only, e.g. ``--new-set simulation.trig=angle-sum`` to run an
+option of the new tree against the old tree's default.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, set_gains
 import sys
 sc = load_scenario("sim3")
+for kv in sys.argv[2:]:  # --new-set FIELD=VALUE (strings)
+    sc = sc.replace(**{kv.split("=", 1)[0]: kv.split("=", 1)[1]})
 if sys.argv[1] != "paper":  # a plant variant (a tree with adaptquad.simulate.driver_of)
     from adaptquad.simulate import driver_of
     sc = sc.replace(**{"plant.dynamics": sys.argv[1]})
@@ -51,13 +55,16 @@ def main(argv=None) -> int:
     ap.add_argument("--pairs", type=int, default=6)
     ap.add_argument("--dynamics", default="paper",
                     help='plant.dynamics of the flights (default "paper"; e.g. "rigid-body")')
+    ap.add_argument("--new-set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a scenario field for the new tree only (a string value)")
     a = ap.parse_args(argv)
     times: dict[str, list[float]] = {"old": [], "new": []}
     for _ in range(a.pairs):
         for label, src in (("old", a.old), ("new", a.new)):
             env = {**os.environ, "PYTHONPATH": os.path.abspath(src)}
-            out = subprocess.run([sys.executable, "-c", CHILD, a.dynamics], env=env, check=True,
-                                 capture_output=True, text=True, cwd="/").stdout
+            extra = a.new_set if label == "new" else []
+            out = subprocess.run([sys.executable, "-c", CHILD, a.dynamics, *extra], env=env,
+                                 check=True, capture_output=True, text=True, cwd="/").stdout
             times[label].append(float(out.split()[-1]))
     steps = 512 * 15000
     old, new = statistics.median(times["old"]), statistics.median(times["new"])

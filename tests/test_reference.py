@@ -85,12 +85,24 @@ CASES = {"sim1": (_sim1, 1e-10, None), "sim2": (_sim2, 1e-8, None),
          "adapt-off": (_adapt_off, 1e-8, None)}
 
 
+def _angle_sum(make):
+    return lambda: make().replace(**{"simulation.trig": "angle-sum"})
+
+
+# simulation.trig = "angle-sum" (the kernel's later RK4 stages' trig by the angle sum) is held
+# to the same bounds: its difference from libm's (~1e-14 in the states, test_trig_sum.py) is far
+# below the integration error. sim3 (block-diagonal observer) and variants (the general
+# observer's entry, a hold of two RK4 steps)
+CASES.update({f"{k}+angle-sum": (_angle_sum(CASES[k][0]), *CASES[k][1:])
+              for k in ("sim3", "variants")})
+
+
 @pytest.fixture(scope="module", params=sorted(CASES))
 def pair(request):
     make, tight, step = CASES[request.param]
     sc = make()
     assert sc.simulation.control_period_s == 1e-3
-    if request.param != "variants":
+    if not request.param.startswith("variants"):
         assert sc.simulation.dt_s == 1e-3
     return request.param, sc, simulate(sc), simulate_reference(sc, step=step), tight
 
@@ -133,6 +145,8 @@ def test_commands_agree(pair):
 def test_scenario_features_exercised(pair):
     """Each case really contains what it claims to test."""
     name, sc, r, ref, _ = pair
+    name, _, trig = name.partition("+")
+    assert sc.simulation.trig == (trig or "libm")
     # kernel observer/exosystem path: general 8x8 for "variants", block-diagonal otherwise
     assert build_params(sc)[K.P_OBS_BLOCK] == (0.0 if name == "variants" else 1.0)
     if name == "sim1":

@@ -60,18 +60,21 @@ def test_copies_call_copies():
 
 def test_driver_entries_use_only_their_path():
     _, text = _source("adaptive")
-    for d in (0, 1):  # one entry per observer structure; m1_used stays an argument
+    # one entry per observer structure and trig; m1_used stays an argument
+    for d in ("00", "01", "10", "11"):
         blk = _body(text, f"_fly_block__{d}")
-        assert f"_deriv_lanes__{d}(B, m1_used)" in blk
-        assert f"_ctrl_lanes__{d}(B, t, tc)" in blk
-        assert f"_combine_lanes__{d}(B, h6)" in blk
-        assert f"_prepare_lanes__{d}(B, t)" in blk
+        assert f"_deriv_lanes__{d[0]}(B, m1_used)" in blk
+        assert f"_ctrl_lanes__{d[0]}(B, t, tc)" in blk
+        assert f"_combine_lanes__{d[0]}(B, h6)" in blk
+        assert f"_prepare_lanes__{d[0]}(B, t)" in blk
+        # trig_sum a constant in each entry: the other trig's branches fold away
+        assert f"    trig_sum = {d[1] == '1'}\n" in blk
         for f in ("_deriv_lanes", "_ctrl_lanes", "_combine_lanes", "_prepare_lanes"):
             assert f"{f}(" not in blk  # no dispatcher: it would compile every copy
         assert f"_fly_block__{d}(B," in _body(text, f"fly_block__{d}")
         assert f"def fly_block__{d}(P, dt, ratio, n_steps, record_every, S, R, order, start, " \
                "cnt, m1_used):" in text
-    assert "fly_block__00" not in text and "fly_block__11" not in text
+    assert "fly_block__000" not in text and "_deriv_lanes__00" not in text
 
 
 def test_plan_groups_blocks_by_their_flights():
@@ -91,11 +94,12 @@ def test_plan_groups_blocks_by_their_flights():
     assert order.tolist() == [i for i in range(n) if not dense[i]] + [i for i in range(n)
                                                                        if dense[i]]
     seen = []
-    for start, cnt, d, used in blocks:
+    for start, cnt, d, used, ts in blocks:
+        assert not ts  # (simulation.trig: test_trig_sum.py)
         fl = order[start:start + cnt]
         assert 1 <= cnt <= mod.W
         assert np.all(dense[fl] == d)
         assert used == bool(m1[fl].any())
         seen += fl.tolist()
     assert seen == order.tolist()
-    assert mod.entry(True) is mod.fly_block__1 and mod.entry(False) is mod.fly_block__0
+    assert mod.entry(True) is mod.fly_block__10 and mod.entry(False) is mod.fly_block__00

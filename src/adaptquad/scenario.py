@@ -177,12 +177,18 @@ def _matrix(field_name: str, value: Any, shape) -> tuple:
 # ------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Simulation:
-    """Integration settings. duration_s > 0; dt_s > 0; control_period_s = k dt_s, k integer."""
+    """Integration settings. duration_s > 0; dt_s > 0; control_period_s = k dt_s, k integer;
+    trig: how the plant's sin / cos of the angles are evaluated at the RK4 stages, ``"libm"``
+    (the C library's at every stage, the default) or ``"angle-sum"`` (the C library's at every
+    16th step, the angle sum from it at every other stage: about 1.7x the flights per second
+    on eq. 6, each evaluation within about 1 ulp of libm's; ``plant.dynamics = "paper"``
+    only)."""
 
     duration_s: float = 15.0
     dt_s: float = 1e-3
     control_period_s: float = 1e-3
     record_every: int = 1
+    trig: str = "libm"
 
     def __post_init__(self):
         d = check_finite("simulation.duration_s", self.duration_s)
@@ -212,6 +218,7 @@ class Simulation:
                 or self.record_every < 1:
             raise ConfigError("simulation.record_every", self.record_every,
                               "must be an integer >= 1")
+        _choice("simulation.trig", self.trig, ("libm", "angle-sum"))
         n_ctrl = -(-int(round(steps)) // ratio)
         if self.record_every > n_ctrl:
             raise ConfigError("simulation.record_every", self.record_every,
@@ -1309,6 +1316,10 @@ class Scenario:
 
     def _check_cross_fields(self) -> None:
         """Constraints between sections (the ones within a section are checked there)."""
+        if self.simulation.trig == "angle-sum" and self.plant.dynamics != "paper":
+            raise ConfigError("simulation.trig", self.simulation.trig,
+                              f'"angle-sum" needs plant.dynamics = "paper" (eq. 6); the '
+                              f'{self.plant.dynamics!r} plant computes its own trig')
         d = self.simulation.duration_s
         tdt = self.tuning.dt_s
         if not tdt < d:

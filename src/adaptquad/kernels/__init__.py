@@ -151,7 +151,8 @@ def _stem(key: str) -> str:
     return "_".join([kind, *mods])
 
 
-_SPEC = re.compile(r"^# @specialise: (.+)\n(@njit\(.*\))\ndef (\w+)\((.*)\):\n", re.M)
+# (a marked function's arguments may wrap onto more lines)
+_SPEC = re.compile(r"^# @specialise: (.+)\n(@njit\(.*\))\ndef (\w+)\(([^)]*)\):\n", re.M)
 
 
 def _specialise(text: str) -> str:

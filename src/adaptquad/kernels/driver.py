@@ -63,6 +63,7 @@ from adaptquad.kernels.layout import (
     par,
     put,
 )
+from adaptquad.kernels.plant import P_TRIG_SUM  # (a common parameter: every plant's rows)
 
 N_P = C.N_P
 N_Y = C.N_Y
@@ -137,6 +138,41 @@ def _trig_lanes(B, ts, do_xy, do_ref, after_step_done):
     # a constant trip count here: the libm calls keep these loops scalar whatever the count
     for ln in range(W):
         plant.trig(B, ln, do_xy, after_step_done)
+    if do_ref:
+        for ln in range(W):
+            reference.trig(B, ln, ts)
+
+
+@register_jitable(**_CONST)
+def _trig_base_lanes(B, ts, do_xy, do_ref):
+    """simulation.trig = "angle-sum", a base step's first stage: libm, saved as the base."""
+    for ln in range(W):
+        plant.trig_all(B, ln, do_xy)
+    for ln in range(_lanes(B)):
+        plant.trig_save(B, ln)
+    if do_ref:
+        for ln in range(W):
+            reference.trig(B, ln, ts)
+
+
+@register_jitable(**_CONST)
+def _trig_sum_lanes(B, ts, do_xy, do_ref, rebase):
+    """simulation.trig = "angle-sum", any other stage: the angle sum from the base in a lane
+    loop that vectorises, libm for a lane it cannot take; ``rebase`` (a step's first stage):
+    the result becomes the base."""
+    n_far = 0
+    if do_xy:  # (split: a store under a condition keeps a loop scalar)
+        for ln in range(_lanes(B)):
+            n_far += plant.trig_sum(B, ln, True)
+    else:
+        for ln in range(_lanes(B)):
+            n_far += plant.trig_sum(B, ln, False)
+    if n_far > 0:
+        for ln in range(W):
+            plant.trig_fix(B, ln, do_xy)
+    if rebase:
+        for ln in range(_lanes(B)):
+            plant.trig_save(B, ln)
     if do_ref:
         for ln in range(W):
             reference.trig(B, ln, ts)
@@ -277,9 +313,10 @@ def _finalize(B, ln, status, t_end, n_samples, t_final, tc, S):
 # ------------------------------------------------------------------------------------------------
 # One block of W flights
 # ------------------------------------------------------------------------------------------------
-# @specialise: dense
+# @specialise: dense, trig_sum
 @njit(**_JIT)
-def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m1_used):
+def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m1_used,
+               trig_sum):
     """Fly the W lanes of B; lane ln < n_valid is flight idx[ln] (rows S[idx[ln]], R[idx[ln]]).
     ``dense``: the lanes' observers are dense (not block-diagonal); ``m1_used``: one of them
     uses the live estimate as its model (:func:`plan`)."""
@@ -311,7 +348,12 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m
             for ln in range(W):
                 plant.schedule(B, ln, t)
         _prepare_lanes(B, t, dense)
-        _trig_lanes(B, t, any_xy, any_ref, k > 0)  # (k > 0: after _combine_lanes' after_step)
+        if not trig_sum:
+            _trig_lanes(B, t, any_xy, any_ref, k > 0)  # (k > 0: after _combine_lanes' after_step)
+        elif k % plant.RESYNC == 0:
+            _trig_base_lanes(B, t, any_xy, any_ref)
+        else:
+            _trig_sum_lanes(B, t, any_xy, any_ref, True)
         if k % ratio == 0:
             _ctrl_lanes(B, t, tc, dense)
             if n_rec < n_rec_cap and n_samples % record_every == 0:
@@ -334,14 +376,23 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m
         _deriv_lanes(B, dense, m1_used)
         _stage_lanes(B, h2, True)
         _stage_d(B, 1)
-        _trig_lanes(B, t + h2, any_xy, any_ref, False)
+        if trig_sum:
+            _trig_sum_lanes(B, t + h2, any_xy, any_ref, False)
+        else:
+            _trig_lanes(B, t + h2, any_xy, any_ref, False)
         _deriv_lanes(B, dense, m1_used)
         _stage_lanes(B, h2, False)
-        _trig_lanes(B, t + h2, any_xy, False, False)
+        if trig_sum:
+            _trig_sum_lanes(B, t + h2, any_xy, False, False)
+        else:
+            _trig_lanes(B, t + h2, any_xy, False, False)
         _deriv_lanes(B, dense, m1_used)
         _stage_lanes(B, dt, False)
         _stage_d(B, 2)
-        _trig_lanes(B, t + dt, any_xy, any_ref, False)
+        if trig_sum:
+            _trig_sum_lanes(B, t + dt, any_xy, any_ref, False)
+        else:
+            _trig_lanes(B, t + dt, any_xy, any_ref, False)
         _deriv_lanes(B, dense, m1_used)
         _combine_lanes(B, h6, dense)
         k += 1
@@ -359,44 +410,53 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m
             _finalize(B, ln, ST_OK, t_final, n_samples, t_final, tc, S[idx[ln]])
 
 
-# @specialise: dense
+# @specialise: dense, trig_sum
 @njit(nogil=True, **_JIT)
-def fly_block(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, dense, m1_used):
+def fly_block(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, dense, m1_used,
+              trig_sum):
     """One block: the flights order[start : start + cnt] (cnt <= W; the last one pads the
     block), without the GIL. The flags are those :func:`plan` gives the block; each value of
-    ``dense`` is its own compiled entry (``fly_block__0``, ``fly_block__1``), compiled when
-    first flown; ``m1_used`` is an argument of both (it only skips four divisions, and a
-    compiled entry of its own cost 7.5 s of a cold start)."""
+    ``dense`` and ``trig_sum`` is its own compiled entry (``fly_block__00``: block-diagonal
+    observers, libm trig; ``fly_block__10``: dense; ``fly_block__01``: the angle sum...),
+    compiled when first flown; ``m1_used`` is an argument of each (it only skips four
+    divisions, and a compiled entry of its own cost 7.5 s of a cold start)."""
     B = np.zeros(N_ROWS * W)
     idx = np.empty(W, dtype=np.int64)
     for ln in range(W):
         src = order[start + min(ln, cnt - 1)]  # pad with the last valid flight
         idx[ln] = src
         load_params(B, ln, P[src], N_P)
-    _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, cnt, dense, m1_used)
+    _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, cnt, dense, m1_used, trig_sum)
 
 
 def plan(P):
     """The blocks of the flights P: (order, blocks), ``blocks`` a list of (start, count, dense,
-    m1_used) over ``order``. Block-diagonal observers first, so that a block takes one path;
-    ``m1_used`` when one of the block's observers uses the live estimate as its model."""
+    m1_used, trig_sum) over ``order``. Flights are grouped by observer structure
+    (block-diagonal first) and then by ``simulation.trig`` (libm first), so that a block takes
+    one path; ``m1_used`` when one of the block's observers uses the live estimate as its
+    model."""
     P = np.asarray(P)
     blk = P[:, disturbance.P_OBS_BLOCK] != 0.0
     m1 = (P[:, observer.P_OBS_ON] != 0.0) & (P[:, observer.P_OBS_MODEL] == observer.MODEL_ESTIMATE)
-    order = np.concatenate([np.flatnonzero(blk), np.flatnonzero(~blk)]).astype(np.int64)
-    ns = int(blk.sum())
-    blocks = []
-    for lo, hi, dense in ((0, ns, False), (ns, P.shape[0], True)):
-        for start in range(lo, hi, W):
-            cnt = min(W, hi - start)
-            blocks.append((start, cnt, dense, bool(m1[order[start:start + cnt]].any())))
-    return order, blocks
+    tsum = P[:, P_TRIG_SUM] != 0.0
+    if tsum.any() and not hasattr(plant, "trig_sum"):
+        raise ValueError(f"simulation.trig = 'angle-sum' is for eq. 6 (plant.dynamics = "
+                         f"'paper'); this driver's plant is {plant.__name__}")
+    groups, blocks, at = [], [], 0
+    for dense, ts in ((False, False), (False, True), (True, False), (True, True)):
+        fl = np.flatnonzero((blk != dense) & (tsum == ts))
+        for lo in range(0, fl.size, W):
+            part = fl[lo:lo + W]
+            blocks.append((at + lo, part.size, dense, bool(m1[part].any()), ts))
+        groups.append(fl)
+        at += fl.size
+    return np.concatenate(groups).astype(np.int64), blocks
 
 
-def entry(dense):
-    """The compiled entry of :func:`fly_block` for a block's observer structure (``m1_used`` is
-    its last argument)."""
-    return globals()[f"fly_block__{int(bool(dense))}"]
+def entry(dense, trig_sum=False):
+    """The compiled entry of :func:`fly_block` for a block's observer structure and trig
+    (``m1_used`` is its last argument but one)."""
+    return globals()[f"fly_block__{int(bool(dense))}{int(bool(trig_sum))}"]
 
 
 def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
@@ -414,7 +474,7 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
     a first run compiles only the paths its flights take.
     """
     order, blocks = plan(P)
-    runs = [(entry(d), start, cnt, m) for start, cnt, d, m in blocks]
+    runs = [(entry(d, ts), start, cnt, m) for start, cnt, d, m, ts in blocks]
     threads = min(numba.get_num_threads(), len(runs))
     nxt = itertools.count()
     errors = []

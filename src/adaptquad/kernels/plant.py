@@ -41,6 +41,7 @@ PAR, STATE, SCR, _, REC = part_layout(
         ("Jr_plant", 1, "kg m^2", "the true plant's Jr"),
         ("plant_alloc", 1, "bool", "b or d of the plant differ from the controller's"),
         ("priority", 1, "bool", "attitude-priority desaturation (limits on)"),
+        ("trig_sum", 1, "bool", "the later stages' trig by the angle sum (simulation.trig)"),
     ],
     states=[
         ("pos", 3, "m", "x, y, z"),
@@ -60,6 +61,8 @@ PAR, STATE, SCR, _, REC = part_layout(
         ("sth", 1, "", "sin theta"),
         ("cpsi", 1, "", "cos psi"),
         ("spsi", 1, "", "sin psi"),
+        ("trig0", 6, "", "the six above at the angle sum's base (simulation.trig)"),
+        ("ang0", 3, "rad", "the base's phi, theta, psi"),
         ("sched", 1, "", "next schedule step"),
         ("u_cmd", 4, "N, N m", "commanded u"),
         ("w_cmd", 4, "rad/s", "commanded rotor speeds"),
@@ -82,13 +85,14 @@ P_LIMITS_ON, P_WMIN, P_WMAX = PAR["limits_on"], PAR["w_min"], PAR["w_max"]
 P_X0, P_XY_ON = PAR["x0"], PAR["xy_on"]
 P_NOMINAL, P_NOMINAL_INV = PAR["nominal"], PAR["nominal_inv"]
 P_B_PLANT, P_D_PLANT, P_JR_PLANT = PAR["b_plant"], PAR["d_plant"], PAR["Jr_plant"]
-P_PLANT_ALLOC, P_PRIORITY = PAR["plant_alloc"], PAR["priority"]
+P_PLANT_ALLOC, P_PRIORITY, P_TRIG_SUM = PAR["plant_alloc"], PAR["priority"], PAR["trig_sum"]
 # state indices: x, y, z, phi, theta, psi, x_dot, y_dot, z_dot, p, q, r
 Y_POS, Y_ANG, Y_VEL, Y_RATE = STATE["pos"], STATE["ang"], STATE["vel"], STATE["rate"]
 _AT, _IAT, _UA = SCR["a_true"], SCR["a_true_inv"], SCR["u_app"]
 _JRO, _JRON = SCR["jro"], SCR["jro_known"]
 _CPHI, _CTH, _SPHI, _STH, _CPSI, _SPSI = (SCR["cphi"], SCR["cth"], SCR["sphi"], SCR["sth"],
                                           SCR["cpsi"], SCR["spsi"])
+_TRIG0, _ANG0 = SCR["trig0"], SCR["ang0"]
 _SCHED, _UC, _WC, _WA, _SAT = SCR["sched"], SCR["u_cmd"], SCR["w_cmd"], SCR["w_app"], SCR["sat"]
 R_W_CMD, R_W_APP, R_U_CMD, R_U_APP = REC["w_cmd"], REC["w_app"], REC["u_cmd"], REC["u_app"]
 R_A_TRUE, R_SAT = REC["a_true"], REC["sat"]
@@ -289,6 +293,94 @@ def trig(B, ln, do_xy, after_step_done):
         put(B, _STH, ln, math.sin(y4))
         put(B, _CPSI, ln, math.cos(y5))
         put(B, _SPSI, ln, math.sin(y5))
+
+
+# simulation.trig = "angle-sum": libm at every RESYNC-th step's first stage (the base); every
+# other stage from the last base by the angle sum, sin(a0 + d) = s0 + (s0 (cos d - 1) + c0 sin d)
+# and cos(a0 + d) = c0 + (c0 (cos d - 1) - s0 sin d), with d = a - a0 small (at most one step's
+# change of the angle: a stage's, or a step's first stage from the previous step's). Plain
+# arithmetic, so the lane loop vectorises where libm's calls keep it scalar; at most about
+# 1 ulp from libm per evaluation (tests/test_trig_sum.py), re-based on libm every RESYNC steps
+# so that the rounding cannot accumulate (bench/README.md, "The stages' trig").
+RESYNC = 16  # steps between two libm bases
+INC_MAX = 0.0625  # |d| beyond which (or d not finite) a lane takes libm instead
+# Taylor coefficients of sin d (d^3 .. d^9) and cos d - 1 (d^2 .. d^10): for |d| <= 1/16 the
+# first omitted terms, d^11 / 11! and d^12 / 12!, are below 1e-19 relative
+_S3, _S5, _S7, _S9 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0
+_C2, _C4, _C6, _C8, _C10 = -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0
+
+
+@njit(**_INL)
+def angle_sum(a, a0, s0, c0):
+    """(sin a, cos a) from s0 = sin a0, c0 = cos a0 for a - a0 small (|a - a0| <= INC_MAX)."""
+    d = a - a0
+    z = d * d
+    sd = d + d * (z * (_S3 + z * (_S5 + z * (_S7 + z * _S9))))
+    cm1 = z * (_C2 + z * (_C4 + z * (_C6 + z * (_C8 + z * _C10))))
+    return s0 + (s0 * cm1 + c0 * sd), c0 + (c0 * cm1 - s0 * sd)
+
+
+@njit(**_INL)
+def trig_all(B, ln, do_xy):
+    """libm cos / sin of the stage input's phi and theta, and of psi with ``do_xy`` (the
+    angle sum's base needs both of each angle)."""
+    y3 = get(B, YT + 3, ln)
+    y4 = get(B, YT + 4, ln)
+    put(B, _CPHI, ln, math.cos(y3))
+    put(B, _CTH, ln, math.cos(y4))
+    put(B, _SPHI, ln, math.sin(y3))
+    put(B, _STH, ln, math.sin(y4))
+    if do_xy:
+        y5 = get(B, YT + 5, ln)
+        put(B, _CPSI, ln, math.cos(y5))
+        put(B, _SPSI, ln, math.sin(y5))
+
+
+@njit(**_INL)
+def trig_save(B, ln):
+    """The stage input's angles and their trig become the angle sum's base."""
+    for i in range(6):
+        put(B, _TRIG0 + i, ln, get(B, _CPHI + i, ln))
+    for i in range(3):
+        put(B, _ANG0 + i, ln, get(B, YT + 3 + i, ln))
+
+
+@njit(**_INL)
+def _far(a, a0):
+    return int(not abs(a - a0) <= INC_MAX)  # (a NaN is far)
+
+
+@njit(**_INL)
+def trig_sum(B, ln, xy):
+    """The stage input's trig from the base by :func:`angle_sum` (no calls: vectorises).
+    Returns how many of its angles are too far from the base (:func:`trig_fix` redoes them)."""
+    a3, b3 = get(B, YT + 3, ln), get(B, _ANG0, ln)
+    a4, b4 = get(B, YT + 4, ln), get(B, _ANG0 + 1, ln)
+    s3, c3 = angle_sum(a3, b3, get(B, _TRIG0 + 2, ln), get(B, _TRIG0, ln))
+    s4, c4 = angle_sum(a4, b4, get(B, _TRIG0 + 3, ln), get(B, _TRIG0 + 1, ln))
+    put(B, _CPHI, ln, c3)
+    put(B, _CTH, ln, c4)
+    put(B, _SPHI, ln, s3)
+    put(B, _STH, ln, s4)
+    far = _far(a3, b3) + _far(a4, b4)
+    if xy:
+        a5, b5 = get(B, YT + 5, ln), get(B, _ANG0 + 2, ln)
+        s5, c5 = angle_sum(a5, b5, get(B, _TRIG0 + 5, ln), get(B, _TRIG0 + 4, ln))
+        put(B, _CPSI, ln, c5)
+        put(B, _SPSI, ln, s5)
+        far += _far(a5, b5)
+    return far
+
+
+@njit(**_INL)
+def trig_fix(B, ln, do_xy):
+    """libm for a lane whose angles :func:`trig_sum` found too far from the base."""
+    far = _far(get(B, YT + 3, ln), get(B, _ANG0, ln)) + _far(get(B, YT + 4, ln),
+                                                             get(B, _ANG0 + 1, ln))
+    if do_xy:
+        far += _far(get(B, YT + 5, ln), get(B, _ANG0 + 2, ln))
+    if far > 0:
+        trig_all(B, ln, do_xy)
 
 
 @njit(**_INL)
