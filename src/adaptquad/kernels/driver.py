@@ -138,6 +138,11 @@ def _trig_lanes(B, ts, do_xy, do_ref, after_step_done):
     # a constant trip count here: the libm calls keep these loops scalar whatever the count
     for ln in range(W):
         plant.trig(B, ln, do_xy, after_step_done)
+    _ref_trig_lanes(B, ts, do_ref)
+
+
+@register_jitable(**_CONST)
+def _ref_trig_lanes(B, ts, do_ref):
     if do_ref:
         for ln in range(W):
             reference.trig(B, ln, ts)
@@ -148,11 +153,14 @@ def _trig_base_lanes(B, ts, do_xy, do_ref):
     """simulation.trig = "angle-sum", a base step's first stage: libm, saved as the base."""
     for ln in range(W):
         plant.trig_all(B, ln, do_xy)
+    _trig_save_lanes(B)
+    _ref_trig_lanes(B, ts, do_ref)
+
+
+@register_jitable(**_CONST)
+def _trig_save_lanes(B):
     for ln in range(_lanes(B)):
         plant.trig_save(B, ln)
-    if do_ref:
-        for ln in range(W):
-            reference.trig(B, ln, ts)
 
 
 @register_jitable(**_CONST)
@@ -171,11 +179,8 @@ def _trig_sum_lanes(B, ts, do_xy, do_ref, rebase):
         for ln in range(W):
             plant.trig_fix(B, ln, do_xy)
     if rebase:
-        for ln in range(_lanes(B)):
-            plant.trig_save(B, ln)
-    if do_ref:
-        for ln in range(W):
-            reference.trig(B, ln, ts)
+        _trig_save_lanes(B)
+    _ref_trig_lanes(B, ts, do_ref)
 
 
 # @specialise: dense

@@ -283,14 +283,21 @@ def trig(B, ln, do_xy, after_step_done):
     """libm cos / sin of the stage input's angles (scalar: libm calls do not vectorise).
     ``after_step_done``: the stage input is the state :func:`after_step` just treated (the
     first stage of a step after the first; unused here)."""
+    _libm_trig(B, ln, do_xy, do_xy)  # (without x, y nothing reads sin phi, sin theta, psi's)
+
+
+@njit(**_INL)
+def _libm_trig(B, ln, sines, do_xy):
+    """libm cos of phi and theta, their sines with ``sines``, psi's cos and sin with ``do_xy``."""
     y3 = get(B, YT + 3, ln)
     y4 = get(B, YT + 4, ln)
     put(B, _CPHI, ln, math.cos(y3))
     put(B, _CTH, ln, math.cos(y4))
-    if do_xy:
-        y5 = get(B, YT + 5, ln)
+    if sines:
         put(B, _SPHI, ln, math.sin(y3))
         put(B, _STH, ln, math.sin(y4))
+    if do_xy:
+        y5 = get(B, YT + 5, ln)
         put(B, _CPSI, ln, math.cos(y5))
         put(B, _SPSI, ln, math.sin(y5))
 
@@ -324,16 +331,7 @@ def angle_sum(a, a0, s0, c0):
 def trig_all(B, ln, do_xy):
     """libm cos / sin of the stage input's phi and theta, and of psi with ``do_xy`` (the
     angle sum's base needs both of each angle)."""
-    y3 = get(B, YT + 3, ln)
-    y4 = get(B, YT + 4, ln)
-    put(B, _CPHI, ln, math.cos(y3))
-    put(B, _CTH, ln, math.cos(y4))
-    put(B, _SPHI, ln, math.sin(y3))
-    put(B, _STH, ln, math.sin(y4))
-    if do_xy:
-        y5 = get(B, YT + 5, ln)
-        put(B, _CPSI, ln, math.cos(y5))
-        put(B, _SPSI, ln, math.sin(y5))
+    _libm_trig(B, ln, True, do_xy)
 
 
 @njit(**_INL)
