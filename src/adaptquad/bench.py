@@ -157,7 +157,8 @@ def check_bench_memory(n_flights: int, field: str = "n_flights") -> None:
 def run_bench(n_flights: int = 512, seed: int = 0,
               baseline_flights: int = 3, duration_s: float | None = None,
               repeats: int = 5, n_flights_1thread: int | None = 64,
-              agreement_duration_s: float = 2.0, verbose: bool = False) -> dict:
+              agreement_duration_s: float = 2.0, verbose: bool = False,
+              trig: str = "libm") -> dict:
     """Run the benchmark; returns a dict (see the module docstring and ``format_report``).
 
     ``n_flights`` 512 by default: 64 blocks of 8 flights, enough per thread that the two threads
@@ -165,6 +166,8 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     ``duration_s`` None: the scenario's 15 s. ``n_flights_1thread``: flights of the one-thread
     run (a throughput per flight-step does not depend on the batch size on one thread; None:
     ``n_flights``). ``agreement_duration_s``: the span of the tight piecewise reference check.
+    ``trig``: the kernel's ``simulation.trig`` (``"libm"`` or ``"angle-sum"``; the baseline
+    and the references are unchanged).
     """
     check_bench_memory(n_flights)
     t_start = time.perf_counter()
@@ -173,7 +176,7 @@ def run_bench(n_flights: int = 512, seed: int = 0,
         if verbose:
             print(f"[bench {time.perf_counter() - t_start:7.1f} s] {msg}", flush=True)
 
-    sc = load_scenario("sim3")
+    sc = load_scenario("sim3").replace(**{"simulation.trig": trig})
     if duration_s is not None:
         sc = sc.replace(**{"simulation.duration_s": float(duration_s)})
     sim = sc.simulation
@@ -187,6 +190,7 @@ def run_bench(n_flights: int = 512, seed: int = 0,
         "duration_s": duration,
         "dt_s": dt,
         "control_period_s": sim.control_period_s,
+        "trig": sim.trig,
         "threads": threads,
         "cpu": cpu_model(),
         "cpu_count": os.cpu_count(),
@@ -373,7 +377,8 @@ def format_report(d: dict) -> str:
         ("versions", f"numba {d['numba_version']}, numpy {d['numpy_version']}, "
                      f"scipy {d['scipy_version']}"),
         ("scenario", f"sim3, {d['n_flights']} flights x {d['duration_s']:g} s at dt = "
-                     f"{d['dt_s'] * 1e3:g} ms, median of {d['repeats']}"),
+                     f"{d['dt_s'] * 1e3:g} ms, trig {d.get('trig', 'libm')}, median of "
+                     f"{d['repeats']}"),
         ("compile", f"{f(d['compile_s'], '{:.3f}')} s (first call {d['first_call_s']:.3f} s, "
                     f"numba cache hit: {d['numba_cache_hit']})"),
         ("kernel, all threads", f"{f(d['kernel_flight_steps_per_s'], '{:.4g}')} flight-steps/s, "
