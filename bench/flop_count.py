@@ -130,7 +130,7 @@ def count(scenario: str, steps: int) -> tuple[collections.Counter, int]:
         load_params(B, ln, P[ln], drv.N_P)
     dense = bool(P[0, kernels.disturbance.P_OBS_BLOCK] == 0.0)
     ratio = int(round(sc.simulation.control_period_s / sc.simulation.dt_s))
-    fly = getattr(drv, f"_fly_block__{int(dense)}")
+    fly = getattr(drv, f"_fly_block__{int(dense)}0")  # (libm trig: simulation.trig's default)
     COUNT.clear()
     fly(B, sc.simulation.dt_s, ratio, steps, 1, S, R, idx, W, False)
     return COUNT.copy(), steps * W, S
