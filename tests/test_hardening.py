@@ -521,10 +521,17 @@ LONG_TUNE = ["tune", "sim3", "--set", "simulation.duration_s=2", "--subregions",
              "--particles", "8", "--iterations", "400", "--workers", "2"]
 
 
+def _default_sigint() -> None:
+    # a shell's background job (`cmd &` without job control) starts with SIGINT ignored, and
+    # every child inherits that, so the CLI would never see the Ctrl-C this test sends (seen
+    # when CI was started that way): the CLI starts with the default, as from a terminal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_with_workers(tmp_path: Path):
     p = subprocess.Popen([*CLI, *LONG_TUNE, "--out", str(tmp_path / "t")],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=_default_sigint)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:  # parent, resource tracker, forkserver, 2 workers
         if len(_group(p.pid)) >= 5:
