@@ -53,7 +53,7 @@ def _increments(rng, n):
 
 
 @pytest.mark.parametrize("span", [1.6, 50.0])  # roll / pitch range; psi far from 0
-def test_angle_sum_is_within_half_an_ulp_of_one_of_libm(span):
+def test_angle_sum_is_within_an_ulp_of_one_of_libm(span):
     # measured on 2e6 arguments: max absolute difference 0.500 ulp of 1 (2^-53) for sin and cos,
     # 75 % equal to libm's; in relative terms up to ~9 ulp of the value where |value| > 0.01
     # (the base's rounding, ulp(sin a0), carried to a smaller value). Asserted at 1 ulp of 1.

@@ -207,7 +207,8 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     # ---- compile time / cache ------------------------------------------------------------
     kern = kernel("adaptive")
     # the compiled entry of fly_batch that these flights' blocks take (driver.plan)
-    compiled = kern.entry(*kern.plan(P0[None, :])[1][0][2::2])
+    _, _, dense, _, trig_sum = kern.plan(P0[None, :])[1][0]
+    compiled = kern.entry(dense, trig_sum)
     already = len(compiled.signatures) > 0
     Psmall = np.tile(P0, (2, 1))
     small_steps = min(n_steps, 100)

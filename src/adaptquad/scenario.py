@@ -180,9 +180,9 @@ class Simulation:
     """Integration settings. duration_s > 0; dt_s > 0; control_period_s = k dt_s, k integer;
     trig: how the plant's sin / cos of the angles are evaluated at the RK4 stages, ``"libm"``
     (the C library's at every stage, the default) or ``"angle-sum"`` (the C library's at every
-    16th step, the angle sum from it at every other stage: about 1.7x the flights per second
-    on eq. 6, each evaluation within about 1 ulp of libm's; ``plant.dynamics = "paper"``
-    only)."""
+    16th step, the angle sum from it at every other stage: about 1.8x the default's
+    flight-steps per second on eq. 6, each value within 2^-53 of libm's;
+    ``plant.dynamics = "paper"`` only)."""
 
     duration_s: float = 15.0
     dt_s: float = 1e-3

@@ -306,9 +306,9 @@ def _libm_trig(B, ln, sines, do_xy):
 # other stage from the last base by the angle sum, sin(a0 + d) = s0 + (s0 (cos d - 1) + c0 sin d)
 # and cos(a0 + d) = c0 + (c0 (cos d - 1) - s0 sin d), with d = a - a0 small (at most one step's
 # change of the angle: a stage's, or a step's first stage from the previous step's). Plain
-# arithmetic, so the lane loop vectorises where libm's calls keep it scalar; at most about
-# 1 ulp from libm per evaluation (tests/test_trig_sum.py), re-based on libm every RESYNC steps
-# so that the rounding cannot accumulate (bench/README.md, "The stages' trig").
+# arithmetic, so the lane loop vectorises where libm's calls keep it scalar; each value within
+# 2^-53 of libm's (tests/test_trig_sum.py), re-based on libm every RESYNC steps so that the
+# rounding accumulates over at most RESYNC steps (bench/README.md, "The stages' trig").
 RESYNC = 16  # steps between two libm bases
 INC_MAX = 0.0625  # |d| beyond which (or d not finite) a lane takes libm instead
 # Taylor coefficients of sin d (d^3 .. d^9) and cos d - 1 (d^2 .. d^10): for |d| <= 1/16 the
@@ -349,35 +349,39 @@ def _far(a, a0):
 
 
 @njit(**_INL)
+def _n_far(B, ln, xy):
+    """How many of the stage input's angles (psi's with ``xy``) are too far from the base."""
+    far = _far(get(B, YT + 3, ln), get(B, _ANG0, ln)) + _far(get(B, YT + 4, ln),
+                                                             get(B, _ANG0 + 1, ln))
+    if xy:
+        far += _far(get(B, YT + 5, ln), get(B, _ANG0 + 2, ln))
+    return far
+
+
+@njit(**_INL)
 def trig_sum(B, ln, xy):
     """The stage input's trig from the base by :func:`angle_sum` (no calls: vectorises).
     Returns how many of its angles are too far from the base (:func:`trig_fix` redoes them)."""
-    a3, b3 = get(B, YT + 3, ln), get(B, _ANG0, ln)
-    a4, b4 = get(B, YT + 4, ln), get(B, _ANG0 + 1, ln)
-    s3, c3 = angle_sum(a3, b3, get(B, _TRIG0 + 2, ln), get(B, _TRIG0, ln))
-    s4, c4 = angle_sum(a4, b4, get(B, _TRIG0 + 3, ln), get(B, _TRIG0 + 1, ln))
+    s3, c3 = angle_sum(get(B, YT + 3, ln), get(B, _ANG0, ln), get(B, _TRIG0 + 2, ln),
+                       get(B, _TRIG0, ln))
+    s4, c4 = angle_sum(get(B, YT + 4, ln), get(B, _ANG0 + 1, ln), get(B, _TRIG0 + 3, ln),
+                       get(B, _TRIG0 + 1, ln))
     put(B, _CPHI, ln, c3)
     put(B, _CTH, ln, c4)
     put(B, _SPHI, ln, s3)
     put(B, _STH, ln, s4)
-    far = _far(a3, b3) + _far(a4, b4)
     if xy:
-        a5, b5 = get(B, YT + 5, ln), get(B, _ANG0 + 2, ln)
-        s5, c5 = angle_sum(a5, b5, get(B, _TRIG0 + 5, ln), get(B, _TRIG0 + 4, ln))
+        s5, c5 = angle_sum(get(B, YT + 5, ln), get(B, _ANG0 + 2, ln), get(B, _TRIG0 + 5, ln),
+                           get(B, _TRIG0 + 4, ln))
         put(B, _CPSI, ln, c5)
         put(B, _SPSI, ln, s5)
-        far += _far(a5, b5)
-    return far
+    return _n_far(B, ln, xy)
 
 
 @njit(**_INL)
 def trig_fix(B, ln, do_xy):
     """libm for a lane whose angles :func:`trig_sum` found too far from the base."""
-    far = _far(get(B, YT + 3, ln), get(B, _ANG0, ln)) + _far(get(B, YT + 4, ln),
-                                                             get(B, _ANG0 + 1, ln))
-    if do_xy:
-        far += _far(get(B, YT + 5, ln), get(B, _ANG0 + 2, ln))
-    if far > 0:
+    if _n_far(B, ln, do_xy) > 0:
         trig_all(B, ln, do_xy)
 
 
