@@ -165,3 +165,91 @@ def test_adaptation_disabled_is_pd_with_gravity_compensation():
     # (10 s is ~20 time constants of the altitude loop: measured within 4e-5 relative)
     kd, lam = sc.gains.k_d[0], sc.gains.lambda_[0]
     assert e[0] == pytest.approx(0.2 * sc.vehicle.m * sc.vehicle.g / (kd * lam), rel=1e-3)
+
+
+def _queue_rows():
+    """41 flights for the lanes' queue: the six above with other gains, a third with x and y
+    off, and early-stop thresholds that stop a third of them at different times (a lane whose
+    flight stopped or diverged takes the next flight of the batch)."""
+    base = _batch_rows()
+    rng = np.random.default_rng(3)
+    P = base[rng.integers(0, 6, 41)]
+    set_gains(P, ["lambda", "k_d"], rng.uniform(0.3, 3.0, (41, 2)))
+    tail = P[-3:]  # (a view) as row 5: K_D = 1e4, the limits off, diverges
+    set_gains(tail, ["k_d"], [[1e4]] * 3)
+    tail[:, K.P_LIMITS_ON] = 0.0
+    P[::3, K.P_XY_ON] = 0.0
+    P[1::3, K.P_STOP_AT] = rng.uniform(1e3, 4e5, P[1::3].shape[0])  # (J over 2 s: ~4e5)
+    return P
+
+
+@pytest.mark.parametrize("trig", ["libm", "angle-sum"])
+def test_refilled_lanes_fly_as_single_flights(trig):
+    P = _queue_rows()
+    P[:, K.P_TRIG_SUM] = float(trig == "angle-sum")
+    old = numba.get_num_threads()
+    try:
+        out = {}
+        for n in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(n)
+            out[n] = _run(P)
+    finally:
+        numba.set_num_threads(old)
+    S, R = out[1]
+    status = S[:, K.S_STATUS].astype(int)
+    # the batch has lanes to refill: flights end early and at different steps
+    assert {K.ST_OK, K.ST_STOPPED} <= set(status) and (status != K.ST_OK).sum() >= 10
+    assert len(set(S[status != K.ST_OK, K.S_T_END])) >= 5
+    for S_n, R_n in out.values():
+        assert np.array_equal(S_n, S)
+        assert np.array_equal(R_n, R, equal_nan=True)
+    for i in range(P.shape[0]):
+        Si, Ri = _run(P[i:i + 1])
+        assert np.array_equal(Si[0], S[i]), i
+        assert np.array_equal(Ri[0], R[i], equal_nan=True), i
+
+
+def test_flights_of_no_steps_are_summarised():
+    P = _queue_rows()[:11]
+    S, R = empty_outputs(P.shape[0], 2)
+    fly_batch(P, DT, 1, 0, 1, S, R)
+    assert np.all(S[:, K.S_STATUS] == K.ST_OK) and np.all(S[:, K.S_T_END] == 0.0)
+    assert np.all(S[:, K.S_N_SAMPLES] == 0) and np.all(np.isnan(R))
+
+
+def test_an_aborted_block_flies_nothing():
+    mod = kernel()
+    P = _queue_rows()[:5]
+    order, groups = mod.plan(P)
+    start, cnt, dense, m1_used, ts = groups[0]
+    S, R = empty_outputs(P.shape[0], 0)
+    ctl = np.zeros(1 + len(groups), dtype=np.int64)
+    ctl[0] = 1  # abort (fly_batch sets it on Ctrl-C or on an error in another thread)
+    mod.entry(dense, ts)(P, DT, 1, N_STEPS, 1, S, R, order, start, cnt, ctl, 0, m1_used)
+    assert not S.any()
+    # the lanes had taken their first flights (and one take more found the queue empty)
+    assert ctl[1] == (cnt + 1 if cnt < mod.W else mod.W)
+
+
+@pytest.mark.parametrize("n_flights, expected", [(3, 1), (9, 2), (64, 2)])
+def test_blocks_run_on_the_threads_there_is_work_for(monkeypatch, n_flights, expected):
+    """One worker thread per block of work, up to numba's thread count (this thread waits)."""
+    mod = kernel()
+    started = []
+
+    class Counting(mod.threading.Thread):
+        def start(self):
+            started.append(self)
+            super().start()
+
+    monkeypatch.setattr(mod.threading, "Thread", Counting)
+    old = numba.get_num_threads()
+    try:
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        P = np.tile(_batch_rows()[0], (n_flights, 1))  # one group: n_flights / W blocks
+        S, R = empty_outputs(n_flights, 0)
+        fly_batch(P, DT, 1, 50, 1, S, R)
+    finally:
+        numba.set_num_threads(old)
+    assert len(started) == min(expected, numba.config.NUMBA_NUM_THREADS)
+    assert np.all(S[:, K.S_T_END] > 0)
