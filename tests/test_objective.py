@@ -123,3 +123,23 @@ def test_tune_and_simulate_give_the_same_j(form):
     # the tuning spec says so when the flights are not at ratio 1 (as before this version)
     assert tuning_spec(sc).metadata["control_ratio"] == 5
     assert "control_ratio" not in tuning_spec(_sc()).metadata
+
+
+def test_auto_chunk_size_follows_the_executor():
+    from adaptquad.errors import ConfigError
+    from adaptquad.objective import chunk_size_for
+
+    t = load_scenario("sim3").tuning  # 125 subregions, chunk_size "auto"
+    assert t.chunk_size == "auto"
+    assert chunk_size_for(t) == 25 and chunk_size_for(t, 1) == 25  # 5 tasks in this process
+    assert chunk_size_for(t, 2) == 16  # 4 tasks per worker process (8 tasks)
+    assert chunk_size_for(t, dask="tcp://x:8786") == 4
+    assert tuning_spec(load_scenario("sim3")).chunk_size == 25
+    assert tuning_spec(load_scenario("sim3"), workers=3).chunk_size == 11
+    one = load_scenario("sim3", {"tuning.subregions": 1}).tuning
+    assert chunk_size_for(one) == 1 and chunk_size_for(one, 8) == 1
+    assert chunk_size_for(load_scenario("sim3", {"tuning.chunk_size": 7}).tuning, 2) == 7
+    for bad in (0, "big", 2.5, True):
+        with pytest.raises(ConfigError, match="tuning.chunk_size") as e:
+            load_scenario("sim3", {"tuning.chunk_size": bad})
+        assert '"auto" or an integer >= 1' in str(e.value)

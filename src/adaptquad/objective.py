@@ -164,8 +164,27 @@ def tuning_ratio(sc: Scenario, dt: float) -> int:
     return ratio
 
 
-def tuning_spec(sc: Scenario):
-    """The TuningSpec of a scenario's [tuning] section."""
+def chunk_size_for(t, workers: int | None = None, dask: str | None = None) -> int:
+    """``tuning.chunk_size`` (subregions per task), ``"auto"`` resolved for the executor: 5
+    tasks in this process (the lanes' queue of each kernel call then holds 25 swarms of the
+    paper's 125, 200 flights, and a finished task checkpoints a fifth of the run), 4 tasks per
+    worker process (each worker's kernel runs one thread: 2 workers, chunks of 16), 40 on a
+    Dask cluster (its size is not known here). Results do not depend on it."""
+    if t.chunk_size != "auto":
+        return int(t.chunk_size)
+    n_sub = t.subregions ** len(t.parameters)
+    if dask:
+        tasks = 40
+    elif workers is not None and workers > 1:
+        tasks = 4 * workers
+    else:
+        tasks = 5
+    return max(1, -(-n_sub // tasks))
+
+
+def tuning_spec(sc: Scenario, workers: int | None = None, dask: str | None = None):
+    """The TuningSpec of a scenario's [tuning] section (``tuning.chunk_size`` for the executor
+    of ``workers`` / ``dask``: :func:`chunk_size_for`)."""
     import hashlib
 
     from .scenario import scenario_to_dict, to_toml
@@ -192,7 +211,7 @@ def tuning_spec(sc: Scenario):
         xi1=t.xi1,
         xi2=t.xi2,
         seed=t.seed,
-        chunk_size=t.chunk_size,
+        chunk_size=chunk_size_for(t, workers, dask),
         metadata=meta,
     )
 
@@ -215,14 +234,15 @@ def check_tuning_memory(sc: Scenario, workers: int | None = None,
     t = sc.tuning
     dim = len(t.parameters)
     n_sub = t.subregions ** dim
-    chunk = min(t.chunk_size, n_sub)
+    chunk_size = chunk_size_for(t, workers)
+    chunk = min(chunk_size, n_sub)
     rows = chunk * t.particles
     ctrl = controller_of(sc)
     task = rows * 8 * 2 * (ctrl.N_P + ctrl.N_S)
     hist_one = (t.iterations + 1) * t.particles * (dim + 1) * 8
     chunk_hist = 3 * chunk * hist_one
     parent_hist = 2 * n_sub * hist_one
-    n_tasks = -(-n_sub // t.chunk_size)
+    n_tasks = -(-n_sub // chunk_size)
     n_workers = min(workers, n_tasks) if workers is not None and workers > 1 else 0
     # (integers: a budget of 10**400 particles must not overflow a float before it is refused)
     per_worker = task + chunk_hist
@@ -312,7 +332,7 @@ def tune_scenario(sc: Scenario, out_dir: str | Path | None = None, *, workers: i
 
     sc.check_tuning()
     check_tuning_memory(sc, workers)
-    spec = tuning_spec(sc)
+    spec = tuning_spec(sc, workers, dask)
     objective = ScenarioObjective(sc)
     with make_executor(workers=workers, dask=dask) as ex:
         return run_tuning(spec, objective, out_dir=out_dir, executor=ex, progress=progress,

@@ -1010,7 +1010,7 @@ class Tuning:
     seed: int = 0
     dt_s: float = 1e-3
     early_stop: bool = True
-    chunk_size: int = 5
+    chunk_size: Any = "auto"
     method: str = "de"
     scale: Any = "log"
     budget: int = 30_000
@@ -1063,7 +1063,12 @@ class Tuning:
         if any(x > MAX_SEARCH_BOUND for x in self.upper):
             raise ConfigError("tuning.upper", list(self.upper),
                               f"gains must be <= {MAX_SEARCH_BOUND:.0e}")
-        for n in ("subregions", "particles", "iterations", "seed", "chunk_size"):
+        if self.chunk_size != "auto" and (isinstance(self.chunk_size, bool)
+                                          or not isinstance(self.chunk_size, int)
+                                          or self.chunk_size < 1):
+            raise ConfigError("tuning.chunk_size", self.chunk_size,
+                              'must be "auto" or an integer >= 1')
+        for n in ("subregions", "particles", "iterations", "seed"):
             v = getattr(self, n)
             low = 0 if n in ("iterations", "seed") else 1
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
