@@ -68,8 +68,8 @@ def test_batch_equals_single_flights(batch):
         assert np.array_equal(Ri[0], R[i], equal_nan=True), i  # NaN: rows after a divergence
 
 
-def test_thread_count_does_not_change_results(batch):
-    P, (S, R) = batch
+def _run_on_threads(P):
+    """{n: _run(P) on n numba threads} for 1 and 2 threads."""
     old = numba.get_num_threads()
     try:
         out = {}
@@ -78,7 +78,12 @@ def test_thread_count_does_not_change_results(batch):
             out[n] = _run(P)
     finally:
         numba.set_num_threads(old)
-    for S_n, R_n in out.values():
+    return out
+
+
+def test_thread_count_does_not_change_results(batch):
+    P, (S, R) = batch
+    for S_n, R_n in _run_on_threads(P).values():
         assert np.array_equal(S_n, S)
         assert np.array_equal(R_n, R, equal_nan=True)
 
@@ -187,14 +192,7 @@ def _queue_rows():
 def test_refilled_lanes_fly_as_single_flights(trig):
     P = _queue_rows()
     P[:, K.P_TRIG_SUM] = float(trig == "angle-sum")
-    old = numba.get_num_threads()
-    try:
-        out = {}
-        for n in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
-            numba.set_num_threads(n)
-            out[n] = _run(P)
-    finally:
-        numba.set_num_threads(old)
+    out = _run_on_threads(P)
     S, R = out[1]
     status = S[:, K.S_STATUS].astype(int)
     # the batch has lanes to refill: flights end early and at different steps

@@ -143,3 +143,15 @@ def test_auto_chunk_size_follows_the_executor():
         with pytest.raises(ConfigError, match="tuning.chunk_size") as e:
             load_scenario("sim3", {"tuning.chunk_size": bad})
         assert '"auto" or an integer >= 1' in str(e.value)
+
+
+def test_execution_settings_are_not_part_of_a_runs_identity():
+    from adaptquad.robust import _spec
+    from adaptquad.scenario import scenario_identity
+
+    a = load_scenario("sim3-uncertain")
+    b = load_scenario("sim3-uncertain", {"tuning.chunk_size": 7})
+    assert scenario_identity(a) == scenario_identity(b) and _spec(a) == _spec(b)
+    assert tuning_spec(a).identity() == tuning_spec(b).identity()
+    c = load_scenario("sim3-uncertain", {"tuning.seed": 1})
+    assert scenario_identity(a) != scenario_identity(c)

@@ -46,7 +46,7 @@ import numpy as np
 from .errors import ConfigError
 from .fileio import json_digest
 from .kernels import names as K
-from .scenario import OUTPUTS, Scenario, scenario_to_dict, to_toml
+from .scenario import OUTPUTS, Scenario, scenario_identity, scenario_to_dict, to_toml
 from .uncertainty import STREAM_STUDY, draw, sample_rows, value_columns
 
 __all__ = ["GainSet", "load_gain_set", "Study", "run_study", "summarise", "write_study", "combine",
@@ -610,7 +610,7 @@ def run_study(sc: Scenario, n_samples: int = 1000, *, seed: int | None = None,
     record = max(0, min(int(record), n_samples))
     ids = np.arange(n_samples)
     chunks = _chunks(n_samples, record)
-    sc_id = json_digest(scenario_to_dict(sc))
+    sc_id = json_digest(scenario_identity(sc))
     tasks, keys = [], []
     for gi, g in enumerate(sets):
         for (a, b, rec) in chunks:

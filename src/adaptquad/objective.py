@@ -187,12 +187,11 @@ def tuning_spec(sc: Scenario, workers: int | None = None, dask: str | None = Non
     of ``workers`` / ``dask``: :func:`chunk_size_for`)."""
     import hashlib
 
-    from .scenario import scenario_to_dict, to_toml
+    from .scenario import scenario_identity, to_toml
     from .tuning import TuningSpec
 
     t = sc.tuning
-    d = scenario_to_dict(sc)
-    d["tuning"] = {k: v for k, v in d["tuning"].items() if k != "chunk_size"}
+    d = scenario_identity(sc)
     digest = hashlib.sha256(to_toml(d).encode()).hexdigest()[:16]
     meta = {"scenario": sc.name, "scenario_sha256": digest, "dt_s": t.dt_s,
             "early_stop": t.early_stop}

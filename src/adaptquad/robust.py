@@ -56,7 +56,7 @@ import numpy as np
 from .errors import ConfigError, ResultExistsError
 from .fileio import json_digest
 from .kernels import names as K
-from .scenario import Scenario, scenario_to_dict
+from .scenario import Scenario, scenario_identity
 from .uncertainty import STREAM_TRAIN, sample_rows
 
 __all__ = ["PAPER_ROW1", "RobustObjective", "tune_robust", "STREAM_VALID", "space_of"]
@@ -244,7 +244,7 @@ class _Run:
 
 def _spec(sc: Scenario) -> dict:
     t = sc.tuning
-    spec = {"scenario": sc.name, "scenario_sha256": json_digest(scenario_to_dict(sc)),
+    spec = {"scenario": sc.name, "scenario_sha256": json_digest(scenario_identity(sc)),
             "method": t.method, "budget": t.budget, "samples": t.samples,
             "aggregate": t.aggregate, "seed": t.seed, "popsize": t.popsize,
             "parameters": list(t.parameters), "lower": list(t.lower), "upper": list(t.upper),

@@ -1705,6 +1705,14 @@ def _flatten(d: dict, prefix: str = "") -> dict:
     return out
 
 
+def scenario_identity(sc: Scenario) -> dict:
+    """:func:`scenario_to_dict` without the settings that only say how a run is executed
+    (``tuning.chunk_size``): what the checkpoints of a tuning or a study are keyed on."""
+    d = scenario_to_dict(sc)
+    d["tuning"] = {k: v for k, v in d["tuning"].items() if k != "chunk_size"}
+    return d
+
+
 def scenario_to_dict(sc: Scenario) -> dict:
     """Nested plain dict of a scenario (tuples as lists), in scenario-file form."""
     out: dict = {"name": sc.name, "description": sc.description}
