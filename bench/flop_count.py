@@ -115,13 +115,8 @@ def count(scenario: str, steps: int) -> tuple[collections.Counter, int]:
     sc = load_scenario(scenario)
     key = driver_of(sc)
     drv = kernels.kernel(key)
-    def fetch_add(a, i, v):
-        old = int(a[i])
-        a[i] += v
-        return old
-
     fake = {"get": get, "put": put, "par": par, "opaque": lambda x: x,
-            "load_params": load_params, "fetch_add": fetch_add, "math": CountingMath()}
+            "load_params": load_params, "math": CountingMath()}
     for name, mod in list(sys.modules.items()):
         if name.startswith("adaptquad.kernels") or mod is drv:
             for k, v in fake.items():
@@ -129,14 +124,15 @@ def count(scenario: str, steps: int) -> tuple[collections.Counter, int]:
                     setattr(mod, k, v)
     P = np.tile(build_params(sc), (W, 1))
     S, R = drv.empty_outputs(W, 0)
-    B = np.array([F(0.0)] * (drv.B_ROWS * W), dtype=object)
-    order = np.arange(W, dtype=np.int64)
-    ctl = np.zeros(2, dtype=np.int64)  # abort flag, the block's queue of W flights
+    B = np.array([F(0.0)] * (drv.N_ROWS * W), dtype=object)
+    idx = np.arange(W, dtype=np.int64)
+    for ln in range(W):
+        load_params(B, ln, P[ln], drv.N_P)
     dense = bool(P[0, kernels.disturbance.P_OBS_BLOCK] == 0.0)
     ratio = int(round(sc.simulation.control_period_s / sc.simulation.dt_s))
     fly = getattr(drv, f"_fly_block__{int(dense)}0")  # (libm trig: simulation.trig's default)
     COUNT.clear()
-    fly(B, P, sc.simulation.dt_s, ratio, steps, 1, S, R, order, 0, W, ctl, 0, False)
+    fly(B, sc.simulation.dt_s, ratio, steps, 1, S, R, idx, W, False)
     return COUNT.copy(), steps * W, S
 
 

@@ -172,10 +172,9 @@ def test_adaptation_disabled_is_pd_with_gravity_compensation():
     assert e[0] == pytest.approx(0.2 * sc.vehicle.m * sc.vehicle.g / (kd * lam), rel=1e-3)
 
 
-def _queue_rows():
-    """41 flights for the lanes' queue: the six above with other gains, a third with x and y
-    off, and early-stop thresholds that stop a third of them at different times (a lane whose
-    flight stopped or diverged takes the next flight of the batch)."""
+def _mixed_rows():
+    """41 flights, more than a block: the six above with other gains, a third with x and y off,
+    and early-stop thresholds that stop a third of them at different times."""
     base = _batch_rows()
     rng = np.random.default_rng(3)
     P = base[rng.integers(0, 6, 41)]
@@ -189,13 +188,13 @@ def _queue_rows():
 
 
 @pytest.mark.parametrize("trig", ["libm", "angle-sum"])
-def test_refilled_lanes_fly_as_single_flights(trig):
-    P = _queue_rows()
+def test_flights_that_end_early_fly_as_single_flights(trig):
+    P = _mixed_rows()
     P[:, K.P_TRIG_SUM] = float(trig == "angle-sum")
     out = _run_on_threads(P)
     S, R = out[1]
     status = S[:, K.S_STATUS].astype(int)
-    # the batch has lanes to refill: flights end early and at different steps
+    # flights end early and at different steps (finished lanes beside flying ones)
     assert {K.ST_OK, K.ST_STOPPED} <= set(status) and (status != K.ST_OK).sum() >= 10
     assert len(set(S[status != K.ST_OK, K.S_T_END])) >= 5
     for S_n, R_n in out.values():
@@ -208,46 +207,8 @@ def test_refilled_lanes_fly_as_single_flights(trig):
 
 
 def test_flights_of_no_steps_are_summarised():
-    P = _queue_rows()[:11]
+    P = _mixed_rows()[:11]
     S, R = empty_outputs(P.shape[0], 2)
     fly_batch(P, DT, 1, 0, 1, S, R)
     assert np.all(S[:, K.S_STATUS] == K.ST_OK) and np.all(S[:, K.S_T_END] == 0.0)
     assert np.all(S[:, K.S_N_SAMPLES] == 0) and np.all(np.isnan(R))
-
-
-def test_an_aborted_block_flies_nothing():
-    mod = kernel()
-    P = _queue_rows()[:5]
-    order, groups = mod.plan(P)
-    start, cnt, dense, m1_used, ts = groups[0]
-    S, R = empty_outputs(P.shape[0], 0)
-    ctl = np.zeros(1 + len(groups), dtype=np.int64)
-    ctl[0] = 1  # abort (fly_batch sets it on Ctrl-C or on an error in another thread)
-    mod.entry(dense, ts)(P, DT, 1, N_STEPS, 1, S, R, order, start, cnt, ctl, 0, m1_used)
-    assert not S.any()
-    # the lanes had taken their first flights (and one take more found the queue empty)
-    assert ctl[1] == (cnt + 1 if cnt < mod.W else mod.W)
-
-
-@pytest.mark.parametrize("n_flights, expected", [(3, 1), (9, 2), (64, 2)])
-def test_blocks_run_on_the_threads_there_is_work_for(monkeypatch, n_flights, expected):
-    """One worker thread per block of work, up to numba's thread count (this thread waits)."""
-    mod = kernel()
-    started = []
-
-    class Counting(mod.threading.Thread):
-        def start(self):
-            started.append(self)
-            super().start()
-
-    monkeypatch.setattr(mod.threading, "Thread", Counting)
-    old = numba.get_num_threads()
-    try:
-        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
-        P = np.tile(_batch_rows()[0], (n_flights, 1))  # one group: n_flights / W blocks
-        S, R = empty_outputs(n_flights, 0)
-        fly_batch(P, DT, 1, 50, 1, S, R)
-    finally:
-        numba.set_num_threads(old)
-    assert len(started) == min(expected, numba.config.NUMBA_NUM_THREADS)
-    assert np.all(S[:, K.S_T_END] > 0)

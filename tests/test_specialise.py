@@ -64,16 +64,16 @@ def test_driver_entries_use_only_their_path():
     for d in ("00", "01", "10", "11"):
         blk = _body(text, f"_fly_block__{d}")
         assert f"_deriv_lanes__{d[0]}(B, m1_used)" in blk
-        assert f"_ctrl_lanes__{d[0]}(B, tc)" in blk
+        assert f"_ctrl_lanes__{d[0]}(B, t, tc)" in blk
         assert f"_combine_lanes__{d[0]}(B, h6)" in blk
-        assert f"_prepare_lanes__{d[0]}(B, g, dt)" in blk
+        assert f"_prepare_lanes__{d[0]}(B, t)" in blk
         # trig_sum a constant in each entry: the other trig's branches fold away
         assert f"    trig_sum = {d[1] == '1'}\n" in blk
         for f in ("_deriv_lanes", "_ctrl_lanes", "_combine_lanes", "_prepare_lanes"):
             assert f"{f}(" not in blk  # no dispatcher: it would compile every copy
         assert f"_fly_block__{d}(B," in _body(text, f"fly_block__{d}")
         assert f"def fly_block__{d}(P, dt, ratio, n_steps, record_every, S, R, order, start, " \
-               "cnt, ctl, gi, m1_used):" in text
+               "cnt, m1_used):" in text
     assert "fly_block__000" not in text and "_deriv_lanes__00" not in text
 
 
@@ -89,21 +89,16 @@ def test_plan_groups_blocks_by_their_flights():
     m1[[3, 5, 17]] = True
     P[m1, K.P_OBS_MODEL] = K.MODEL_ESTIMATE
     P[~m1, K.P_OBS_MODEL] = K.MODEL_TRUE
-    xy_off = np.zeros(n, bool)
-    xy_off[[2, 9, 13]] = True  # (a group's flags are those of all its flights: by x, y too)
-    P[xy_off, K.P_XY_ON] = 0.0
     order, blocks = mod.plan(P)
     assert sorted(order.tolist()) == list(range(n))
-    assert order.tolist() == [i for d in (False, True) for off in (True, False)
-                              for i in range(n) if dense[i] == d and xy_off[i] == off]
-    assert len(blocks) == 4
+    assert order.tolist() == [i for i in range(n) if not dense[i]] + [i for i in range(n)
+                                                                       if dense[i]]
     seen = []
     for start, cnt, d, used, ts in blocks:
         assert not ts  # (simulation.trig: test_trig_sum.py)
         fl = order[start:start + cnt]
-        assert cnt >= 1  # (a group: its blocks' lanes take its flights from a queue)
+        assert 1 <= cnt <= mod.W
         assert np.all(dense[fl] == d)
-        assert len(set(xy_off[fl])) == 1
         assert used == bool(m1[fl].any())
         seen += fl.tolist()
     assert seen == order.tolist()

@@ -171,7 +171,7 @@ def test_a_flight_does_not_depend_on_the_others_trig():
         for r in rows:
             assert np.array_equal(S[r], S1[0])
     order, blocks = mod.plan(mixed)
-    assert [b[4] for b in blocks] == [False, True]  # (one group each: 9 flights per queue)
+    assert [b[4] for b in blocks] == [False, False, True, True]
     assert all(np.all(mixed[order[s:s + n], K.P_TRIG_SUM] == ts) for s, n, _, _, ts in blocks)
     assert mod.entry(False, True) is mod.fly_block__01
 

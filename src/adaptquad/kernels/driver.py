@@ -28,13 +28,9 @@ Strict IEEE arithmetic (no fastmath): with fastmath, LLVM's FMA contraction depe
 is inlined, and the same flight differed in its last bits between a process that compiled the
 kernel and one that loaded it from the cache.
 
-A lane whose flight ends (completed, diverged, stopped early) is summarised at once, at the step
-where it ended, and takes the next flight of the batch at the next refill step (every ``REFILL``
-control periods; the lanes of a block share one queue per group of flights with the other threads'
-blocks): no lane idles while flights are left, and a flight computes what it computes alone (its
-own step count and time; the state of a new block). A lane with no flight left is excluded from
-records and summaries and (on divergence) reset to its initial state so that it keeps computing
-finite numbers until the block has finished.
+A lane that finishes (diverged, stopped) is summarised at once, at the step where it ended; it is
+then excluded from records and summaries and (on divergence) reset to its initial state so that it
+keeps computing finite numbers until the whole block has finished.
 """
 
 from __future__ import annotations
@@ -61,7 +57,6 @@ from adaptquad.kernels.layout import (
     YT,
     W,
     Y,
-    fetch_add,
     get,
     load_params,
     opaque,
@@ -75,12 +70,6 @@ N_Y = C.N_Y
 N_S = C.N_S
 N_R = C.N_R
 N_ROWS = C.N_ROWS
-# the driver's rows of each lane, after the parts' (a lane's clock: in the block buffer, the
-# thread's own, not in small arrays that two threads' blocks may share a cache line of)
-_LT = N_ROWS  # the time of the lane's flight [s]: (block step - _LG0) dt
-_LG0 = N_ROWS + 1  # the block step at which the flight started
-_LR = N_ROWS + 2  # its records
-B_ROWS = N_ROWS + 3
 S_Y = C.LAYOUT.S_Y
 R_Y = C.LAYOUT.R_Y
 # the variants' own states (the plant's from plant.EXT0, the reference's from reference.EXT0;
@@ -144,80 +133,54 @@ def _lanes(B):
     return opaque(W)
 
 
-# The trig lane loops below call no other compiled function and hold no inlined call under a
-# condition inside a loop: either keeps numba's reference-count pass from pruning the
-# function's incref / decref of B (two atomic operations per call, four calls per step: 7 % of
-# a tuning flight's time, perf). Their caller flies the reference's trig (_ref_trig_lanes)
-# after them, and the angle sum's rare libm fix (_trig_fix_lanes) is a call of its own.
 @register_jitable(**_CONST)
-def _trig_lanes(B, do_xy, first, g):
-    """libm trig of every lane; ``first`` (the first stage of block step ``g``): a lane past
-    its flight's first step reuses what the plant's after_step computed."""
+def _trig_lanes(B, ts, do_xy, do_ref, after_step_done):
     # a constant trip count here: the libm calls keep these loops scalar whatever the count
     for ln in range(W):
-        plant.trig(B, ln, do_xy, first and g > get(B, _LG0, ln))
+        plant.trig(B, ln, do_xy, after_step_done)
+    _ref_trig_lanes(B, ts, do_ref)
 
 
 @register_jitable(**_CONST)
-def _ref_trig_lanes(B, h, do_ref):
-    """The reference's trig at each lane's time + h."""
+def _ref_trig_lanes(B, ts, do_ref):
     if do_ref:
         for ln in range(W):
-            reference.trig(B, ln, get(B, _LT, ln) + h)
+            reference.trig(B, ln, ts)
 
 
-@njit(inline="always", **_CONST)
+@register_jitable(**_CONST)
+def _trig_base_lanes(B, ts, do_xy, do_ref):
+    """simulation.trig = "angle-sum", a base step's first stage: libm, saved as the base."""
+    for ln in range(W):
+        plant.trig_all(B, ln, do_xy)
+    _trig_save_lanes(B)
+    _ref_trig_lanes(B, ts, do_ref)
+
+
+@register_jitable(**_CONST)
 def _trig_save_lanes(B):
     for ln in range(_lanes(B)):
         plant.trig_save(B, ln)
 
 
 @register_jitable(**_CONST)
-def _trig_base_lanes(B, do_xy):
-    """simulation.trig = "angle-sum", a base step's first stage: libm, saved as the base."""
-    for ln in range(W):
-        plant.trig_all(B, ln, do_xy)
-    _trig_save_lanes(B)
-
-
-@njit(inline="always", **_CONST)
-def _sum_loop(B, xy):
-    n_far = 0
-    for ln in range(_lanes(B)):
-        n_far += plant.trig_sum(B, ln, xy)
-    return n_far
-
-
-@register_jitable(**_CONST)
-def _trig_sum_lanes(B):
+def _trig_sum_lanes(B, ts, do_xy, do_ref, rebase):
     """simulation.trig = "angle-sum", any other stage: the angle sum from the base in a lane
-    loop that vectorises (phi, theta; :func:`_trig_sum_xy_lanes` with psi: two functions, as
-    a branch between the two loops kept the reference counts, and a store under a condition
-    in one loop kept it scalar). Returns how many angles were too far from the base: then the
-    caller runs :func:`_trig_fix_lanes` (libm for those lanes); a step's first stage then
-    makes the result the base (:func:`_trig_rebase_lanes`, or the fix's ``rebase``)."""
-    return _sum_loop(B, False)
-
-
-@register_jitable(**_CONST)
-def _trig_sum_xy_lanes(B):
-    """:func:`_trig_sum_lanes` with psi too (x and y flown)."""
-    return _sum_loop(B, True)
-
-
-@register_jitable(**_CONST)
-def _trig_rebase_lanes(B):
-    """The angle sum's result becomes the base (a step's first stage)."""
-    _trig_save_lanes(B)
-
-
-@register_jitable(**_CONST)
-def _trig_fix_lanes(B, do_xy, rebase):
-    """After :func:`_trig_sum_lanes` found angles too far: libm for their lanes, the rebase."""
-    for ln in range(W):
-        plant.trig_fix(B, ln, do_xy)
+    loop that vectorises, libm for a lane it cannot take; ``rebase`` (a step's first stage):
+    the result becomes the base."""
+    n_far = 0
+    if do_xy:  # (split: a store under a condition keeps a loop scalar)
+        for ln in range(_lanes(B)):
+            n_far += plant.trig_sum(B, ln, True)
+    else:
+        for ln in range(_lanes(B)):
+            n_far += plant.trig_sum(B, ln, False)
+    if n_far > 0:
+        for ln in range(W):
+            plant.trig_fix(B, ln, do_xy)
     if rebase:
         _trig_save_lanes(B)
+    _ref_trig_lanes(B, ts, do_ref)
 
 
 # @specialise: dense
@@ -238,9 +201,8 @@ def _deriv_lanes(B, dense, m1_used):
 
 # @specialise: dense
 @njit(**_JIT)
-def _ctrl_lanes(B, tc, dense):
-    """A control sample of every lane (at its time): command, composite control, rotors,
-    index terms."""
+def _ctrl_lanes(B, t, tc, dense):
+    """A control sample of every lane: command, composite control, rotors, index terms."""
     for ln in range(_lanes(B)):
         plant.measure(B, ln)
         plant.sense_in(B, ln, Y, True)  # the controller sees the measurement (sensors)
@@ -252,18 +214,14 @@ def _ctrl_lanes(B, tc, dense):
         w2, wc, sat = plant.actuate(B, ln, v0, v1, v2, v3)
         C.after_sample(B, ln, sat)
         plant.sense_out(B, ln)  # the index scores the truth
-        index.sample(B, ln, get(B, _LT, ln), tc, w2, wc, sat, qd)
+        index.sample(B, ln, t, tc, w2, wc, sat, qd)
         reference.hold(B, ln, qd, qd1)
 
 
 # @specialise: dense
 @njit(**_JIT)
-def _prepare_lanes(B, g, dt, dense):
-    """The start of block step ``g``: each lane's time (its flight's steps dt), what the plant
-    and the disturbance hold over the step."""
+def _prepare_lanes(B, t, dense):
     for ln in range(_lanes(B)):
-        t = (g - get(B, _LG0, ln)) * dt
-        put(B, _LT, ln, t)
         plant.prepare(B, ln)
         disturbance.prepare(B, ln, t, dense)
 
@@ -358,223 +316,146 @@ def _finalize(B, ln, status, t_end, n_samples, t_final, tc, S):
 
 
 # ------------------------------------------------------------------------------------------------
-# A block of W lanes flying a queue of flights
+# One block of W flights
 # ------------------------------------------------------------------------------------------------
-# A lane whose flight ended takes the next flight of its group at the next step that is a
-# multiple of REFILL control periods: every lane's steps and samples then keep the block's phase
-# (the angle sum's base every plant.RESYNC steps, the early-stop check every 16 samples), so a
-# flight computes what it computes in a block of its own.
-REFILL = 16
-
-
-@register_jitable(**_CONST)
-def _take(B, ln, P, order, start, cnt, ctl, gi, n_steps, tc, S):
-    """Lane ln takes the next flight of group gi (``ctl[1 + gi]`` counts the flights taken,
-    shared by the threads): the state of a new block (zeros, the flight's parameters, every
-    part's initial state). Returns the flight's row in P, or -1 when the group has none left. A
-    flight of no steps is summarised at once and the next one taken."""
-    while True:
-        j = fetch_add(ctl, 1 + gi, 1)
-        if j >= cnt:
-            return -1
-        src = order[start + j]
-        for r in range(B_ROWS):
-            put(B, r, ln, 0.0)
-        load_params(B, ln, P[src], N_P)
-        _init_lane(B, ln)
-        if n_steps > 0:
-            return src
-        _finalize(B, ln, ST_OK, 0.0, 0, 0.0, tc, S[src])
-
-
 # @specialise: dense, trig_sum
 @njit(**_JIT)
-def _fly_block(B, P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, ctl, gi, dense,
-               m1_used, trig_sum):
-    """Fly the flights order[start : start + cnt] of group gi (:func:`plan`) that this block
-    takes from the queue it shares with other threads (``ctl``, :func:`fly_batch`): flight
-    ``src`` writes rows S[src], R[src]. ``dense``: the group's observers are dense (not
-    block-diagonal); ``m1_used``: one of them uses the live estimate as its model. Returns when
-    the queue is empty and the block's flights have ended, or at once when ``ctl[0]`` (abort)
-    is set."""
-    # what the group's flights need (whichever lane takes them: the flags only skip work
-    # that no flight of the group reads)
+def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m1_used,
+               trig_sum):
+    """Fly the W lanes of B; lane ln < n_valid is flight idx[ln] (rows S[idx[ln]], R[idx[ln]]).
+    ``dense``: the lanes' observers are dense (not block-diagonal); ``m1_used``: one of them
+    uses the live estimate as its model (:func:`plan`)."""
+    alive = np.zeros(W, dtype=np.bool_)
     any_xy = False
     any_ref = False
     any_sched = False
     any_stop = False
-    for j in range(cnt):
-        load_params(B, 0, P[order[start + j]], N_P)
-        any_xy = any_xy or par(B, plant.P_XY_ON, 0) != 0.0
-        any_sched = any_sched or int(par(B, plant.P_NSCHED, 0)) > 0
-        any_stop = any_stop or par(B, index.P_STOP_AT, 0) < math.inf
-        any_ref = any_ref or reference.active(B, 0)
+    for ln in range(W):
+        _init_lane(B, ln)
+        alive[ln] = ln < n_valid
+        if alive[ln]:
+            any_xy = any_xy or par(B, plant.P_XY_ON, ln) != 0.0
+            any_sched = any_sched or int(par(B, plant.P_NSCHED, ln)) > 0
+            any_stop = any_stop or par(B, index.P_STOP_AT, ln) < math.inf
+            any_ref = any_ref or reference.active(B, ln)
     tc = dt * ratio
-    alive = np.zeros(W, dtype=np.bool_)
-    idx = np.zeros(W, dtype=np.int64)  # each lane's flight (its clock: rows _LT.._LR)
-    s0 = np.zeros(W, dtype=np.int64)  # the block sample at which it started
-    n_alive = 0
-    more = True
-    for ln in range(W):
-        src = _take(B, ln, P, order, start, cnt, ctl, gi, n_steps, tc, S) if more else -1
-        if src >= 0:
-            idx[ln] = src
-            alive[ln] = True
-            n_alive += 1
-        else:
-            more = False
-    if n_alive == 0:
-        return
-    for ln in range(W):
-        if not alive[ln]:  # a lane with no flight flies a copy of lane 0's, unrecorded
-            for r in range(B_ROWS):
-                put(B, r, ln, 0.0)
-            load_params(B, ln, P[idx[0]], N_P)
-            _init_lane(B, ln)
     t_final = dt * n_steps
     n_rec_cap = R.shape[1]
-    period = REFILL * ratio
+    n_alive = n_valid
+    n_samples = 0
+    n_rec = 0
     h2 = 0.5 * dt
     h6 = dt / 6.0
-    g = 0  # the block's steps
-    gs = 0  # its control samples (a lane's: gs - s0, a multiple of 16 at its start)
-    while True:
-        if g % period == 0:
-            if fetch_add(ctl, 0, 0) != 0:
-                return
-            if more and n_alive < W:
-                for ln in range(W):
-                    if not alive[ln] and more:
-                        src = _take(B, ln, P, order, start, cnt, ctl, gi, n_steps, tc, S)
-                        if src >= 0:
-                            idx[ln] = src
-                            alive[ln] = True
-                            n_alive += 1
-                            put(B, _LG0, ln, g)
-                            s0[ln] = gs
-                        else:
-                            more = False
-        if n_alive == 0:  # nothing to fly until the next refill step
-            if not more:
-                break
-            g = (g // period + 1) * period
-            gs = g // ratio  # (the samples a block flying on would have taken)
-            continue
-        if any_sched:  # (before _prepare_lanes: it reads the scheduled parameters)
+    k = 0
+    while k < n_steps and n_alive > 0:
+        t = k * dt
+        if any_sched:
             for ln in range(W):
-                plant.schedule(B, ln, (g - get(B, _LG0, ln)) * dt)
-        _prepare_lanes(B, g, dt, dense)
-        # (the trig lane loops are called here, not through a helper: see _trig_lanes)
+                plant.schedule(B, ln, t)
+        _prepare_lanes(B, t, dense)
         if not trig_sum:
-            _trig_lanes(B, any_xy, True, g)
-        elif g % plant.RESYNC == 0:
-            _trig_base_lanes(B, any_xy)
-        elif (_trig_sum_xy_lanes(B) if any_xy else _trig_sum_lanes(B)) > 0:
-            _trig_fix_lanes(B, any_xy, True)
+            _trig_lanes(B, t, any_xy, any_ref, k > 0)  # (k > 0: after _combine_lanes' after_step)
+        elif k % plant.RESYNC == 0:
+            _trig_base_lanes(B, t, any_xy, any_ref)
         else:
-            _trig_rebase_lanes(B)
-        _ref_trig_lanes(B, 0.0, any_ref)
-        if g % ratio == 0:
-            _ctrl_lanes(B, tc, dense)
-            if n_rec_cap > 0:
+            _trig_sum_lanes(B, t, any_xy, any_ref, True)
+        if k % ratio == 0:
+            _ctrl_lanes(B, t, tc, dense)
+            if n_rec < n_rec_cap and n_samples % record_every == 0:
                 for ln in range(W):
-                    nr = int(get(B, _LR, ln))
-                    if alive[ln] and nr < n_rec_cap and (gs - s0[ln]) % record_every == 0:
-                        _record(B, ln, get(B, _LT, ln), R[idx[ln], nr])
-                        put(B, _LR, ln, nr + 1)
-            gs += 1
-            if any_stop and (gs & 15) == 0:  # (every lane's 16th sample: s0 % 16 == 0)
+                    if alive[ln]:
+                        _record(B, ln, t, R[idx[ln], n_rec])
+                n_rec += 1
+            n_samples += 1
+            if any_stop and (n_samples & 15) == 0:
                 for ln in range(W):
-                    stop_at = par(B, index.P_STOP_AT, ln)
-                    if alive[ln] and stop_at < math.inf and index.lower_bound(B, ln) >= stop_at:
-                        _finalize(B, ln, ST_STOPPED, get(B, _LT, ln), gs - s0[ln], t_final, tc,
-                                  S[idx[ln]])
-                        alive[ln] = False
-                        n_alive -= 1
-            if n_alive == 0:
-                continue
+                    if alive[ln]:
+                        stop_at = par(B, index.P_STOP_AT, ln)
+                        if stop_at < math.inf and index.lower_bound(B, ln) >= stop_at:
+                            _finalize(B, ln, ST_STOPPED, t, n_samples, t_final, tc, S[idx[ln]])
+                            alive[ln] = False
+                            n_alive -= 1
+                if n_alive == 0:
+                    break
         # ---- one RK4 step with held inputs ----
         _deriv_lanes(B, dense, m1_used)
         _stage_lanes(B, h2, True)
         _stage_d(B, 1)
-        if not trig_sum:
-            _trig_lanes(B, any_xy, False, g)
-        elif (_trig_sum_xy_lanes(B) if any_xy else _trig_sum_lanes(B)) > 0:
-            _trig_fix_lanes(B, any_xy, False)
-        _ref_trig_lanes(B, h2, any_ref)
+        if trig_sum:
+            _trig_sum_lanes(B, t + h2, any_xy, any_ref, False)
+        else:
+            _trig_lanes(B, t + h2, any_xy, any_ref, False)
         _deriv_lanes(B, dense, m1_used)
         _stage_lanes(B, h2, False)
-        if not trig_sum:
-            _trig_lanes(B, any_xy, False, g)
-        elif (_trig_sum_xy_lanes(B) if any_xy else _trig_sum_lanes(B)) > 0:
-            _trig_fix_lanes(B, any_xy, False)
+        if trig_sum:
+            _trig_sum_lanes(B, t + h2, any_xy, False, False)
+        else:
+            _trig_lanes(B, t + h2, any_xy, False, False)
         _deriv_lanes(B, dense, m1_used)
         _stage_lanes(B, dt, False)
         _stage_d(B, 2)
-        if not trig_sum:
-            _trig_lanes(B, any_xy, False, g)
-        elif (_trig_sum_xy_lanes(B) if any_xy else _trig_sum_lanes(B)) > 0:
-            _trig_fix_lanes(B, any_xy, False)
-        _ref_trig_lanes(B, dt, any_ref)
+        if trig_sum:
+            _trig_sum_lanes(B, t + dt, any_xy, any_ref, False)
+        else:
+            _trig_lanes(B, t + dt, any_xy, any_ref, False)
         _deriv_lanes(B, dense, m1_used)
         _combine_lanes(B, h6, dense)
-        g += 1
-        # ---- the end of a flight: divergence, or its last step ----
+        k += 1
+        # ---- divergence ----
         for ln in range(W):
             st = index.status_of(B, ln)
             if st != 0.0:
                 if alive[ln]:
-                    _finalize(B, ln, int(st), (g - get(B, _LG0, ln)) * dt, gs - s0[ln],
-                              t_final, tc, S[idx[ln]])
+                    _finalize(B, ln, int(st), k * dt, n_samples, t_final, tc, S[idx[ln]])
                     alive[ln] = False
                     n_alive -= 1
                 _reset(B, ln)  # keep the finished lane finite
-            elif alive[ln] and g - get(B, _LG0, ln) == n_steps:
-                _finalize(B, ln, ST_OK, t_final, gs - s0[ln], t_final, tc, S[idx[ln]])
-                alive[ln] = False
-                n_alive -= 1
+    for ln in range(W):
+        if alive[ln]:
+            _finalize(B, ln, ST_OK, t_final, n_samples, t_final, tc, S[idx[ln]])
 
 
 # @specialise: dense, trig_sum
 @njit(nogil=True, **_JIT)
-def fly_block(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, ctl, gi, dense,
-              m1_used, trig_sum):
-    """One block of W lanes flying group gi's flights order[start : start + cnt] from the
-    queue ``ctl[1 + gi]`` it shares with the other threads' blocks (``ctl[0]``: abort), without
-    the GIL. The flags are those :func:`plan` gives the group; each value of ``dense`` and
-    ``trig_sum`` is its own compiled entry (``fly_block__00``: block-diagonal observers, libm
-    trig; ``fly_block__10``: dense; ``fly_block__01``: the angle sum...), compiled when first
-    flown; ``m1_used`` is an argument of each (it only skips four divisions, and a compiled
-    entry of its own cost 7.5 s of a cold start)."""
-    B = np.zeros(B_ROWS * W)
-    _fly_block(B, P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, ctl, gi, dense,
-               m1_used, trig_sum)
+def fly_block(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, dense, m1_used,
+              trig_sum):
+    """One block: the flights order[start : start + cnt] (cnt <= W; the last one pads the
+    block), without the GIL. The flags are those :func:`plan` gives the block; each value of
+    ``dense`` and ``trig_sum`` is its own compiled entry (``fly_block__00``: block-diagonal
+    observers, libm trig; ``fly_block__10``: dense; ``fly_block__01``: the angle sum...),
+    compiled when first flown; ``m1_used`` is an argument of each (it only skips four
+    divisions, and a compiled entry of its own cost 7.5 s of a cold start)."""
+    B = np.zeros(N_ROWS * W)
+    idx = np.empty(W, dtype=np.int64)
+    for ln in range(W):
+        src = order[start + min(ln, cnt - 1)]  # pad with the last valid flight
+        idx[ln] = src
+        load_params(B, ln, P[src], N_P)
+    _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, cnt, dense, m1_used, trig_sum)
 
 
 def plan(P):
-    """The groups of the flights P: (order, groups), ``groups`` a list of (start, count, dense,
+    """The blocks of the flights P: (order, blocks), ``blocks`` a list of (start, count, dense,
     m1_used, trig_sum) over ``order``. Flights are grouped by observer structure
-    (block-diagonal first), then by ``simulation.trig`` (libm first), then by whether x and y
-    are flown (off first), so that a block takes one path and its flags are those of every
-    flight it may take; ``m1_used`` when one of the group's observers uses the live estimate as
-    its model."""
+    (block-diagonal first) and then by ``simulation.trig`` (libm first), so that a block takes
+    one path; ``m1_used`` when one of the block's observers uses the live estimate as its
+    model."""
     P = np.asarray(P)
     blk = P[:, disturbance.P_OBS_BLOCK] != 0.0
     m1 = (P[:, observer.P_OBS_ON] != 0.0) & (P[:, observer.P_OBS_MODEL] == observer.MODEL_ESTIMATE)
     tsum = P[:, P_TRIG_SUM] != 0.0
-    xy = P[:, plant.P_XY_ON] != 0.0
     if tsum.any() and not hasattr(plant, "trig_sum"):
         raise ValueError(f"simulation.trig = 'angle-sum' is for eq. 6 (plant.dynamics = "
                          f"'paper'); this driver's plant is {plant.__name__}")
-    parts, groups, at = [], [], 0
-    for dense, ts, on in itertools.product((False, True), repeat=3):
-        fl = np.flatnonzero((blk != dense) & (tsum == ts) & (xy == on))
-        if fl.size:
-            groups.append((at, fl.size, dense, bool(m1[fl].any()), ts))
-            parts.append(fl)
-            at += fl.size
-    order = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
-    return order.astype(np.int64), groups
+    groups, blocks, at = [], [], 0
+    for dense, ts in ((False, False), (False, True), (True, False), (True, True)):
+        fl = np.flatnonzero((blk != dense) & (tsum == ts))
+        for lo in range(0, fl.size, W):
+            part = fl[lo:lo + W]
+            blocks.append((at + lo, part.size, dense, bool(m1[part].any()), ts))
+        groups.append(fl)
+        at += fl.size
+    return np.concatenate(groups).astype(np.int64), blocks
 
 
 def entry(dense, trig_sum=False):
@@ -588,49 +469,38 @@ def fly_batch(P, dt, ratio, n_steps, record_every, S, R):
     ``numba.get_num_threads()`` threads).
 
     ``P`` (n, N_P) parameter rows; ``S`` (n, N_S) receives the summaries; ``R`` (n, n_rec, N_R)
-    the records (n_rec may be 0). Flights are grouped so that a block of lanes takes one path
-    (:func:`plan`). Each thread flies one block per group, whose lanes take the group's flights
-    one at a time from a queue the threads share (an atomic counter): a lane whose flight ended
-    takes the next one, so no lane idles while flights are left, and the threads finish
-    together (a flight's result does not depend on its lane, its block, its thread or their
-    number). The compiled code runs without the GIL on threads of their own while this thread
-    waits, so that Ctrl-C and signals are handled at once: the blocks are told to stop (``ctl[0]``)
-    and the exception is raised here. (Python threads rather than numba's ``parallel=True``:
-    the parallel loop's compilation cost 10 s of a cold start.) A group's compiled entry is
-    compiled the first time a block with its flags flies, so a first run compiles only the
-    paths its flights take.
+    the records (n_rec may be 0). Flights are grouped by the observer's structure (block-diagonal
+    first), so that a block of lanes takes one path (:func:`plan`). The threads take blocks one at
+    a time as they finish the last (a flight's result does not depend on its block, its thread or
+    their number); the compiled code runs without the GIL. (Python threads rather than numba's
+    ``parallel=True``: the parallel loop's compilation cost 10 s of a cold start, and each call
+    here is one block of 8 flights of milliseconds to seconds, against microseconds to hand it
+    out.) A block's compiled entry is compiled the first time a block with its flags flies, so
+    a first run compiles only the paths its flights take.
     """
-    order, groups = plan(P)
-    if not groups:
-        return
-    ctl = np.zeros(1 + len(groups), dtype=np.int64)  # abort flag, then each group's queue
-    runs = [(entry(d, ts), start, cnt, m) for start, cnt, d, m, ts in groups]
-    n_blocks = sum(-(-cnt // W) for _, _, cnt, _ in runs)
-    threads = max(1, min(numba.get_num_threads(), n_blocks))
+    order, blocks = plan(P)
+    runs = [(entry(d, ts), start, cnt, m) for start, cnt, d, m, ts in blocks]
+    threads = min(numba.get_num_threads(), len(runs))
+    nxt = itertools.count()
     errors = []
 
     def work():
         try:
-            for gi, (f, start, cnt, m1_used) in enumerate(runs):
-                if ctl[0] != 0:
+            for bi in iter(nxt.__next__, None):
+                if bi >= len(runs) or errors:
                     return
-                f(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, ctl, gi, m1_used)
+                f, start, cnt, m1_used = runs[bi]
+                f(P, dt, ratio, n_steps, record_every, S, R, order, start, cnt, m1_used)
         except BaseException as e:  # noqa: BLE001 - re-raised in the calling thread
             errors.append(e)
-            ctl[0] = 1
 
-    pool = [threading.Thread(target=work, daemon=True) for _ in range(threads)]
+    # this thread works too: with one thread, no other is started
+    pool = [threading.Thread(target=work, daemon=True) for _ in range(threads - 1)]
     for th in pool:
         th.start()
-    try:
-        for th in pool:
-            while th.is_alive():
-                th.join(0.2)
-    except BaseException:
-        ctl[0] = 1  # the blocks return at their next refill step
-        for th in pool:
-            th.join()
-        raise
+    work()
+    for th in pool:
+        th.join()
     if errors:
         raise errors[0]
 
@@ -640,7 +510,7 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist):
     """dy/dt of one flight's RK4 state ``y`` (N_Y,) at time t, into ``dy``, with the true
     parameters, applied inputs, Jr Omega_r and disturbance given (the stage derivative the
     kernel integrates; for tests of the model)."""
-    B = np.zeros(B_ROWS * W)
+    B = np.zeros(N_ROWS * W)
     for ln in range(W):  # every lane the same flight
         load_params(B, ln, P, N_P)
         C.init(B, ln)
@@ -648,9 +518,7 @@ def derivative(P, t, y, dy, a_true, u_app, jr_omega, dist):
             put(B, YT + i, ln, y[i])
         plant.hold(B, ln, a_true, u_app, jr_omega)
         disturbance.hold(B, ln, dist)
-        put(B, _LT, ln, t)
-    _trig_lanes(B, par(B, plant.P_XY_ON, 0) != 0.0, False, 0)
-    _ref_trig_lanes(B, 0.0, True)
+    _trig_lanes(B, t, par(B, plant.P_XY_ON, 0) != 0.0, True, False)
     _deriv_lanes(B, par(B, disturbance.P_OBS_BLOCK, 0) == 0.0, True)
     for i in range(N_Y):
         dy[i] = get(B, DY + i, 0)

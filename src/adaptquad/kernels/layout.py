@@ -315,25 +315,6 @@ def opaque(typingctx, x):
     return types.intp(x), codegen
 
 
-@intrinsic
-def fetch_add(typingctx, a, i, v):
-    """``a[i] += v`` as one atomic operation; returns the value before. ``a`` an int64 array
-    that several threads share (the driver's queue of flights and its abort flag; ``v = 0``
-    reads it: a plain load could be hoisted out of the loop that polls it)."""
-    if not (isinstance(a, types.Array) and a.dtype == types.int64 and a.ndim == 1
-            and isinstance(i, types.Integer) and isinstance(v, types.Integer)):
-        return None
-
-    def codegen(context, builder, sig, args):
-        ary = context.make_array(sig.args[0])(context, builder, args[0])
-        idx = context.cast(builder, args[1], sig.args[1], types.intp)
-        val = context.cast(builder, args[2], sig.args[2], types.int64)
-        ptr = builder.gep(ary.data, [idx], inbounds=True)
-        return builder.atomic_rmw("add", ptr, val, "monotonic")
-
-    return types.int64(a, i, v), codegen
-
-
 # Python's max(a, b) / min(a, b) of two floats, the same values (NaN and signed zeros included:
 # max returns b only if b > a), written as a select: numba's builtin calls a comparison helper,
 # and a call keeps the lane loop around it from vectorising
