@@ -168,8 +168,8 @@ def chunk_size_for(t, workers: int | None = None, dask: str | None = None) -> in
     """``tuning.chunk_size`` (subregions per task), ``"auto"`` resolved for the executor: 5
     tasks in this process (the lanes' queue of each kernel call then holds 25 swarms of the
     paper's 125, 200 flights, and a finished task checkpoints a fifth of the run), 4 tasks per
-    worker process (each worker's kernel runs one thread: 2 workers, chunks of 16), 40 on a
-    Dask cluster (its size is not known here). Results do not depend on it."""
+    worker process (each runs cpu_count / workers kernel threads: 2 workers, chunks of 16), 40
+    on a Dask cluster (its size is not known here). Results do not depend on it."""
     if t.chunk_size != "auto":
         return int(t.chunk_size)
     n_sub = t.subregions ** len(t.parameters)
