@@ -11,8 +11,9 @@ reports, from those lengths alone (a model of the schedule, not a timing):
   (each block as long as its longest flight; blocks handed to 2 threads in order, the next one
   to the thread that is free first), per kernel call (one call per swarm evaluation of a task
   of ``chunk_size`` subregions, 8 flights per subregion);
-- the makespan with the lanes' shared queue (a lane takes the next flight of the call at the
-  next multiple of 16 steps after its flight ended; 2 threads' lanes share the queue).
+- the makespan with a queue of flights for the lanes (a lane takes the next flight of the call
+  at the next multiple of 16 steps after its flight ended; 2 threads' lanes share the queue:
+  tried in c6097b2 and reverted, bench/README.md, "The paper's tuning: lanes and chunks").
 
 Each as a ratio to the ideal (useful lane-time / the 2 threads' 16 lanes), for chunk sizes 5
 (the old default), 25 (``"auto"`` in one process) and 125 (a task's calls merged 5 or 25 at a
