@@ -166,8 +166,9 @@ def tuning_ratio(sc: Scenario, dt: float) -> int:
 
 def chunk_size_for(t, workers: int | None = None, dask: str | None = None) -> int:
     """``tuning.chunk_size`` (subregions per task), ``"auto"`` resolved for the executor: 5
-    tasks in this process (the lanes' queue of each kernel call then holds 25 swarms of the
-    paper's 125, 200 flights, and a finished task checkpoints a fifth of the run), 4 tasks per
+    tasks in this process (each kernel call then flies 25 swarms of the paper's 125, 200
+    flights in 25 blocks for the threads, and a finished task checkpoints a fifth of the run;
+    5 swarms left one thread waiting for the other's last block), 4 tasks per
     worker process (each runs cpu_count / workers kernel threads: 2 workers, chunks of 16), 40
     on a Dask cluster (its size is not known here). Results do not depend on it."""
     if t.chunk_size != "auto":
