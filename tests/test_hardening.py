@@ -593,6 +593,55 @@ def test_signals_to_the_parent_clean_up(sig, group, tmp_path):
         assert _check_subregion(t, spec, int(f.stem))[1] is None
 
 
+_SIGNAL_DURING_START = textwrap.dedent("""
+    import multiprocessing.forkserver as fs, os, signal, sys, threading, time
+    from adaptquad.parallel import ProcessExecutor
+
+    read = fs.read_signed
+    def slow_reply(fd):  # widen the window: the worker is forked, its pid not read yet
+        time.sleep(0.3)
+        return read(fd)
+    fs.read_signed = slow_reply
+
+    def raise_interrupt(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, raise_interrupt)
+    threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGTERM)).start()
+    try:
+        with ProcessExecutor(2) as ex:
+            for _ in ex.map_unordered(time.sleep, [3, 3, 3]):
+                pass
+    except KeyboardInterrupt:
+        print("interrupted")
+    time.sleep(0.3)  # an orphaned worker would still be here (and print once the pool is gone)
+    here = set()
+    for d in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                rest = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(rest[2]) == os.getpgid(0) and rest[0] not in "ZX":
+            here.add(int(rest[1]))  # parents of the group's live processes
+    fs_pid = fs._forkserver._forkserver_pid
+    print("forkserver children:", int(fs_pid in here))
+""")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+def test_a_signal_while_workers_start_leaves_no_worker(tmp_path):
+    """Seen in CI: a SIGTERM inside Process.start() left a worker the pool did not know (it
+    printed a traceback once the pool's semaphores were gone). The forkserver's reply is slowed
+    here so that the signal lands in that window every time."""
+    script = tmp_path / "start.py"
+    script.write_text(_SIGNAL_DURING_START)
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                       timeout=60, start_new_session=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split("\n")[:2] == ["interrupted", "forkserver children: 0"], r.stdout
+    assert r.stderr == ""
+
+
 def test_worker_count_is_capped_by_the_tasks():
     from adaptquad.parallel import ProcessExecutor
 

@@ -30,7 +30,8 @@ A pool never starts more workers than it has tasks.
 
 Closing: executors are context managers. Leaving the ``with`` block (normally, on an error or
 on ``KeyboardInterrupt``) cancels outstanding tasks and shuts the pool down; the process pool
-terminates its worker processes so none is left orphaned. Abandoning a ``map_unordered``
+terminates its worker processes so none is left orphaned (a Ctrl-C or SIGTERM while workers
+are being started is held back until each started worker is in the pool's table). Abandoning a ``map_unordered``
 iterator early (``break``, exception in the caller's loop, ``close()``) also cancels the tasks
 not yet finished.
 """
@@ -380,6 +381,39 @@ def _without_main(enabled: bool) -> Iterator[None]:
         spawn.get_preparation_data = original
 
 
+_DEFERRED_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+                          if hasattr(signal, n))
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """While workers are started: hold back signals whose Python handler raises, then deliver.
+
+    A ``KeyboardInterrupt`` (or the CLI's SIGTERM as one) raised inside ``Process.start()``,
+    after the forkserver has forked the worker but before its pid is read, leaves a worker the
+    pool does not know: it is never terminated and, once the pool's semaphores are gone, prints
+    a traceback. Only Python-level handlers of the main thread are held back (``SIG_DFL`` and
+    ``SIG_IGN`` keep their effect); the first signal held is raised again on leaving.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+    saved = {}
+    for sig in _DEFERRED_SIGNALS:
+        handler = signal.getsignal(sig)
+        if callable(handler):
+            saved[sig] = handler
+            signal.signal(sig, lambda signum, frame: held.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+        if held:
+            signal.raise_signal(held[0])
+
+
 def _start_resource_tracker_quietly() -> None:
     """Start multiprocessing's resource tracker with /dev/null as its stderr and SIGHUP blocked.
 
@@ -498,15 +532,18 @@ class ProcessExecutor(Executor):
         if not tasks:
             return
         needs_main = _refers_to_main((fn, tasks))
-        pool = self._get_pool(len(tasks), needs_main)
         run = partial(_run_task, fn)
         hide = not needs_main or not _main_importable()
-        with _without_main(hide):
-            futures: dict[Future, int] = {pool.submit(run, t): i for i, t in enumerate(tasks)}
-        pending = set(futures)
+        futures: dict[Future, int] = {}
+        pending: set[Future] = set()
         finished = False
         n_done = 0
         try:
+            with _signals_deferred():  # every started worker is in the pool's table
+                pool = self._get_pool(len(tasks), needs_main)
+                with _without_main(hide):  # submit() starts the workers (forkserver, spawn)
+                    futures = {pool.submit(run, t): i for i, t in enumerate(tasks)}
+            pending = set(futures)
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in sorted(done, key=futures.__getitem__):
