@@ -31,9 +31,9 @@ A pool never starts more workers than it has tasks.
 Closing: executors are context managers. Leaving the ``with`` block (normally, on an error or
 on ``KeyboardInterrupt``) cancels outstanding tasks and shuts the pool down; the process pool
 terminates its worker processes so none is left orphaned (a Ctrl-C or SIGTERM while workers
-are being started is held back until each started worker is in the pool's table). Abandoning a ``map_unordered``
-iterator early (``break``, exception in the caller's loop, ``close()``) also cancels the tasks
-not yet finished.
+are being started is held back until each started worker is in the pool's table). Abandoning a
+``map_unordered`` iterator early (``break``, exception in the caller's loop, ``close()``) also
+cancels the tasks not yet finished.
 """
 
 from __future__ import annotations
