@@ -38,6 +38,41 @@ def test_early_stop_same_decisions():
     assert np.all(b.history_costs[diff] <= a.history_costs[diff])
 
 
+def test_rows_asked_again_get_the_cost_a_flight_gives():
+    """A row asked before (same gains, same threshold) is answered from memory: bit for bit
+    the cost flying it again gives. The paper's PSO parks particles on the walls, so a run
+    asks some rows again (else this test would prove nothing)."""
+    import pickle
+
+    from adaptquad.performance import scenario_index
+
+    sc = _sc()
+    obj = ScenarioObjective(sc, early_stop=True)
+    calls = []
+
+    def recorded(X, pbest):
+        out = obj(X, pbest)
+        calls.append((X.copy(), pbest.copy(), out.copy()))
+        return out
+
+    pso_minimize(recorded, [(0.0, 10.0)] * 3, n_particles=6, max_iter=8, rng=3,
+                 vectorized=True, thresholds=True)
+    n = sum(len(c[0]) for c in calls)
+    assert obj.n_reused > 0 and obj.n_evaluations + obj.n_reused == n
+    twice = np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0], [1.0, 2.0, 3.5]])
+    calls.append((twice, np.full(3, np.inf), obj(twice, np.full(3, np.inf))))
+    fresh = ScenarioObjective(sc, early_stop=True)
+    for X, pbest, out in calls:
+        S = fresh.evaluate(X, pbest)
+        flown = scenario_index(S.raw, sc, control_period=sc.simulation.control_period_s)
+        assert np.array_equal(flown, out)
+    # another threshold is another question: flown, not remembered
+    before = obj.n_evaluations
+    obj(twice[:1], np.array([1.0]))
+    assert obj.n_evaluations == before + 1
+    assert pickle.loads(pickle.dumps(obj))._memo == {}  # workers start with an empty memory
+
+
 def test_stopped_flight_reports_lower_bound():
     sc = _sc()
     obj = ScenarioObjective(sc, early_stop=True)

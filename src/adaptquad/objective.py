@@ -71,6 +71,14 @@ class ScenarioObjective:
         The scenario's kernel row the gains are written into.
     n_evaluations : int
         Flights flown so far.
+    n_reused : int
+        Costs returned from memory instead of flown: a call's row equal (bit for bit, with its
+        threshold when early termination is on) to a row flown before gets that row's cost,
+        which a flight would reproduce exactly (the kernel is deterministic and a flight does
+        not depend on the other flights of its batch). The paper's PSO parks particles on the
+        box's walls (the velocity is zeroed there), where they are asked the same position
+        with the same personal best iteration after iteration: about a quarter of
+        ``adaptquad tune sim3``'s flights.
 
     Raises
     ------
@@ -113,6 +121,15 @@ class ScenarioObjective:
         base[K.P_XY_ON] = 0.0  # x, y feed back into nothing and enter no cost term
         self.base = base
         self.n_evaluations = 0
+        self.n_reused = 0
+        self._memo: dict[bytes, float] = {}
+
+    _MEMO_MAX = 1 << 18  # entries (~50 MB at most); forgotten all at once when full
+
+    def __getstate__(self) -> dict:
+        d = self.__dict__.copy()
+        d["_memo"] = {}  # a worker starts with an empty memory
+        return d
 
     def rows(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:
         """Kernel parameter rows (n, n_params) for the search vectors ``X`` (n, dim), with the
@@ -142,9 +159,38 @@ class ScenarioObjective:
     def __call__(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:
         from .performance import scenario_index
 
-        S = self.evaluate(X, pbest)
-        return scenario_index(S.raw, self.scenario,
-                              control_period=self.scenario.simulation.control_period_s)
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        keys = [x.tobytes() for x in X]
+        if self.early_stop and pbest is not None:
+            thr = np.broadcast_to(np.asarray(pbest, dtype=float), (X.shape[0],))
+            keys = [k + t.tobytes() for k, t in zip(keys, thr, strict=True)]
+        else:
+            thr = None
+        out = np.empty(X.shape[0])
+        first: dict[bytes, int] = {}  # rows to fly: each key once, not known before
+        again: list[tuple[int, bytes]] = []
+        for i, k in enumerate(keys):
+            known = self._memo.get(k)
+            if known is not None:
+                out[i] = known
+                self.n_reused += 1
+            elif k in first:
+                again.append((i, k))
+            else:
+                first[k] = i
+        if first:
+            idx = np.fromiter(first.values(), dtype=np.intp, count=len(first))
+            S = self.evaluate(X[idx], None if thr is None else thr[idx])
+            costs = scenario_index(S.raw, self.scenario,
+                                   control_period=self.scenario.simulation.control_period_s)
+            if len(self._memo) + len(first) > self._MEMO_MAX:
+                self._memo.clear()
+            self._memo.update(zip(first, costs.tolist(), strict=True))
+            out[idx] = costs
+        for i, k in again:  # a row asked twice in this call
+            out[i] = out[first[k]]
+            self.n_reused += 1
+        return out
 
 
 def tuning_ratio(sc: Scenario, dt: float) -> int:
