@@ -206,6 +206,21 @@ def test_flights_that_end_early_fly_as_single_flights(trig):
         assert np.array_equal(Ri[0], R[i], equal_nan=True), i
 
 
+def test_an_angle_sum_flight_with_x_y_off_is_the_same_beside_one_with_them_on():
+    """A block with x/y on checks psi's distance from its base in every lane; an x/y-off lane
+    spinning in yaw (70 rad/s at first: more than the 1/16 rad per 1 ms step the angle sum
+    takes) was sent to libm by it (phi's and theta's trig too), so it differed from itself
+    flown alone (by 2.6e-13 in a record). Such flights now fly in blocks of their own kind."""
+    P = _batch_rows()[[0, 1, 2]]
+    P[:, K.P_TRIG_SUM] = 1.0
+    P[0, K.P_XY_ON] = 0.0
+    P[0, K.P_X0 + 11] = 70.0  # yaw rate r at t = 0 (limits.max_rate_rad_s = 100)
+    S, R = _run(P)
+    assert S[0, K.S_STATUS] == K.ST_OK
+    alone = _run(P[:1])
+    assert np.array_equal(alone[0][0], S[0]) and np.array_equal(alone[1][0], R[0], equal_nan=True)
+
+
 def test_flights_of_no_steps_are_summarised():
     P = _mixed_rows()[:11]
     S, R = empty_outputs(P.shape[0], 2)
