@@ -435,7 +435,7 @@ def test_bench_json(capsys, trig):
     assert data["baseline_flights"] >= 1 and data["baseline_flight_steps_per_s"] > 0
 
 
-def test_bench_text(monkeypatch, capsys):
+def test_bench_text(monkeypatch, capsys, tmp_path):
     import adaptquad.bench
 
     seen = {}
@@ -453,6 +453,10 @@ def test_bench_text(monkeypatch, capsys):
     assert json.loads(capsys.readouterr().out) == {"n_flights": 7, "flight_steps_per_s": 1.0e6}
     assert main(["-q", "bench", "--flights", "7", "--json"]) == 0
     assert capsys.readouterr().out == ""
+    out = tmp_path / "runs" / "b.json"  # --quiet prints nothing: --out keeps the figures
+    assert main(["-q", "bench", "--flights", "7", "--out", str(out)]) == 0
+    assert capsys.readouterr().out == ""
+    assert json.loads(out.read_text()) == {"n_flights": 7, "flight_steps_per_s": 1.0e6}
 
 
 @pytest.mark.slow

@@ -71,6 +71,9 @@ def test_rows_asked_again_get_the_cost_a_flight_gives():
     obj(twice[:1], np.array([1.0]))
     assert obj.n_evaluations == before + 1
     assert pickle.loads(pickle.dumps(obj))._memo == {}  # workers start with an empty memory
+    forget = ScenarioObjective(sc, early_stop=True, memory=False)
+    assert np.array_equal(forget(twice, np.full(3, np.inf)), calls[-1][2])
+    assert forget.n_evaluations == 3 and forget.n_reused == 0
 
 
 def test_stopped_flight_reports_lower_bound():

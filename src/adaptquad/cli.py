@@ -398,6 +398,10 @@ def _cmd_bench(args, con: _Console, argv: list[str]) -> int:
         bench.check_bench_memory(args.flights, "--flights")
         kwargs["n_flights"] = args.flights
     data = bench.run_bench(trig=args.trig, **kwargs)
+    if args.out:
+        from .fileio import write_json
+
+        write_json(args.out, data)  # also under --quiet
     if args.json:
         from .fileio import json_text
 
@@ -501,6 +505,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Time the compiled batch simulation.")
     sp.add_argument("--flights", type=int, metavar="N", help="number of flights")
     sp.add_argument("--json", action="store_true", help="print the result as JSON")
+    sp.add_argument("--out", metavar="FILE",
+                    help="also write the result as JSON to FILE (even with --quiet)")
     sp.add_argument("--trig", choices=("libm", "angle-sum"), default="libm",
                     help="the kernel's simulation.trig (default libm)")
     return p

@@ -52,6 +52,9 @@ class ScenarioObjective:
     early_stop : bool, optional
         Stop hopeless flights early; default ``tuning.early_stop`` (always off unless
         ``cost.form = "paper"``).
+    memory : bool, default True
+        Answer a row asked again from memory (``n_reused``); the costs are the same either
+        way (off: to measure what flying every row costs).
 
     Attributes
     ----------
@@ -107,7 +110,7 @@ class ScenarioObjective:
     """
 
     def __init__(self, scenario: Scenario, names=None, dt: float | None = None,
-                 early_stop: bool | None = None):
+                 early_stop: bool | None = None, memory: bool = True):
         tun = scenario.tuning
         self.scenario = scenario
         self.names = tuple(names if names is not None else tun.parameters)
@@ -122,6 +125,7 @@ class ScenarioObjective:
         self.base = base
         self.n_evaluations = 0
         self.n_reused = 0
+        self.memory = bool(memory)
         self._memo: dict[bytes, float] = {}
 
     _MEMO_MAX = 1 << 18  # entries (~50 MB at most); forgotten all at once when full
@@ -166,6 +170,10 @@ class ScenarioObjective:
             keys = [k + t.tobytes() for k, t in zip(keys, thr, strict=True)]
         else:
             thr = None
+        if not self.memory:
+            S = self.evaluate(X, thr)
+            return scenario_index(S.raw, self.scenario,
+                                  control_period=self.scenario.simulation.control_period_s)
         out = np.empty(X.shape[0])
         first: dict[bytes, int] = {}  # rows to fly: each key once, not known before
         again: list[tuple[int, bytes]] = []
