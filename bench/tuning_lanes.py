@@ -90,9 +90,7 @@ def main(argv=None) -> int:
 
     def logged(X, pbest=None):
         S = evaluate(X, pbest)
-        pb = np.full(len(X), np.inf) if pbest is None else np.asarray(pbest, dtype=float)
-        keys = [x.tobytes() + p.tobytes() for x, p in zip(np.asarray(X, float), pb, strict=True)]
-        calls.append((S.t_end.copy(), S.status_code.copy(), keys))
+        calls.append((S.t_end.copy(), S.status_code.copy(), obj.memory_keys(X, pbest)))
         return S
 
     obj.evaluate = logged

@@ -141,8 +141,9 @@ class ScenarioObjective:
         X = np.atleast_2d(np.asarray(X, dtype=float))
         P = np.tile(self.base, (X.shape[0], 1))
         set_gains(P, self.names, X, kind=kind_of(self.scenario))
-        if self.early_stop and pbest is not None:
-            P[:, K.P_STOP_AT] = np.asarray(pbest, dtype=float)
+        thr = self.thresholds(X, pbest)
+        if thr is not None:
+            P[:, K.P_STOP_AT] = thr
         return P
 
     def evaluate(self, X: np.ndarray, pbest: np.ndarray | None = None):
@@ -159,25 +160,37 @@ class ScenarioObjective:
 
         return Summary(S)
 
-    @np.errstate(all="ignore")
-    def __call__(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:
+    def thresholds(self, X: np.ndarray, pbest: np.ndarray | None) -> np.ndarray | None:
+        """The early-stop thresholds the rows of ``X`` fly with (None: no early stop)."""
+        if not self.early_stop or pbest is None:
+            return None
+        return np.broadcast_to(np.asarray(pbest, dtype=float), (len(X),))
+
+    def memory_keys(self, X: np.ndarray, pbest: np.ndarray | None = None) -> list[bytes]:
+        """What the memory knows a row by: its gains and its threshold, bit for bit."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        thr = self.thresholds(X, pbest)
+        if thr is None:
+            return [x.tobytes() for x in X]
+        return [x.tobytes() + t.tobytes() for x, t in zip(X, thr, strict=True)]
+
+    def _costs(self, X: np.ndarray, thr: np.ndarray | None) -> np.ndarray:
         from .performance import scenario_index
 
+        S = self.evaluate(X, thr)
+        return scenario_index(S.raw, self.scenario,
+                              control_period=self.scenario.simulation.control_period_s)
+
+    @np.errstate(all="ignore")
+    def __call__(self, X: np.ndarray, pbest: np.ndarray | None = None) -> np.ndarray:
         X = np.atleast_2d(np.asarray(X, dtype=float))
-        keys = [x.tobytes() for x in X]
-        if self.early_stop and pbest is not None:
-            thr = np.broadcast_to(np.asarray(pbest, dtype=float), (X.shape[0],))
-            keys = [k + t.tobytes() for k, t in zip(keys, thr, strict=True)]
-        else:
-            thr = None
+        thr = self.thresholds(X, pbest)
         if not self.memory:
-            S = self.evaluate(X, thr)
-            return scenario_index(S.raw, self.scenario,
-                                  control_period=self.scenario.simulation.control_period_s)
+            return self._costs(X, thr)
         out = np.empty(X.shape[0])
         first: dict[bytes, int] = {}  # rows to fly: each key once, not known before
         again: list[tuple[int, bytes]] = []
-        for i, k in enumerate(keys):
+        for i, k in enumerate(self.memory_keys(X, pbest)):
             known = self._memo.get(k)
             if known is not None:
                 out[i] = known
@@ -188,9 +201,7 @@ class ScenarioObjective:
                 first[k] = i
         if first:
             idx = np.fromiter(first.values(), dtype=np.intp, count=len(first))
-            S = self.evaluate(X[idx], None if thr is None else thr[idx])
-            costs = scenario_index(S.raw, self.scenario,
-                                   control_period=self.scenario.simulation.control_period_s)
+            costs = self._costs(X[idx], None if thr is None else thr[idx])
             if len(self._memo) + len(first) > self._MEMO_MAX:
                 self._memo.clear()
             self._memo.update(zip(first, costs.tolist(), strict=True))

@@ -439,9 +439,9 @@ def plan(P):
     m1_used, trig_sum) over ``order``. Flights are grouped by observer structure
     (block-diagonal first) and then by ``simulation.trig`` (libm first), so that a block takes
     one path; ``m1_used`` when one of the block's observers uses the live estimate as its
-    model. Angle-sum flights are grouped by x/y on or off too (off first): a block with x/y
-    on checks psi's distance from its base in every lane, and an x/y-off lane sent to libm by
-    it would differ in its last bits from the same flight alone."""
+    model; then by x/y on or off (off first): a block with x/y on computes psi's trig in every
+    lane, and with the angle sum checks psi's distance from its base in every lane, where an
+    x/y-off lane sent to libm by it would differ in its last bits from the same flight alone."""
     P = np.asarray(P)
     blk = P[:, disturbance.P_OBS_BLOCK] != 0.0
     m1 = (P[:, observer.P_OBS_ON] != 0.0) & (P[:, observer.P_OBS_MODEL] == observer.MODEL_ESTIMATE)
@@ -451,10 +451,8 @@ def plan(P):
         raise ValueError(f"simulation.trig = 'angle-sum' is for eq. 6 (plant.dynamics = "
                          f"'paper'); this driver's plant is {plant.__name__}")
     groups, blocks, at = [], [], 0
-    for dense, ts, xy_on in ((False, False, None), (False, True, False), (False, True, True),
-                             (True, False, None), (True, True, False), (True, True, True)):
-        sel = (blk != dense) & (tsum == ts)
-        fl = np.flatnonzero(sel if xy_on is None else sel & (xy == xy_on))
+    for dense, ts, xy_on in itertools.product((False, True), repeat=3):
+        fl = np.flatnonzero((blk != dense) & (tsum == ts) & (xy == xy_on))
         for lo in range(0, fl.size, W):
             part = fl[lo:lo + W]
             blocks.append((at + lo, part.size, dense, bool(m1[part].any()), ts))
