@@ -457,6 +457,11 @@ def test_bench_text(monkeypatch, capsys, tmp_path):
     assert main(["-q", "bench", "--flights", "7", "--out", str(out)]) == 0
     assert capsys.readouterr().out == ""
     assert json.loads(out.read_text()) == {"n_flights": 7, "flight_steps_per_s": 1.0e6}
+    seen.clear()  # a folder for --out: one line naming it, exit 2, before any flight
+    assert main(["bench", "--flights", "7", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "not a folder" in err and len(err.strip().splitlines()) == 1
+    assert seen == {}
 
 
 @pytest.mark.slow

@@ -397,17 +397,19 @@ def _cmd_bench(args, con: _Console, argv: list[str]) -> int:
     if args.flights is not None:
         bench.check_bench_memory(args.flights, "--flights")
         kwargs["n_flights"] = args.flights
+    if args.out and Path(args.out).is_dir():
+        raise ConfigError("--out", args.out, "must be a file to write the JSON to, not a folder")
     data = bench.run_bench(trig=args.trig, **kwargs)
-    if args.out:
-        from .fileio import write_json
-
-        write_json(args.out, data)  # also under --quiet
     if args.json:
         from .fileio import json_text
 
         con.out(json_text(data).rstrip("\n"))
     else:
         con.out(bench.format_report(data).rstrip("\n"))
+    if args.out:  # after printing: a write that fails loses nothing
+        from .fileio import write_json
+
+        write_json(args.out, data)  # also under --quiet
     return 0
 
 
