@@ -11,7 +11,9 @@ additions and subtractions, multiplications, divisions, square roots, comparison
 libm function; integer and loop bookkeeping are not counted (nor is what LLVM may fold or
 hoist, so this is the work as written, an upper bound of what must be done). The counted run's
 summaries are checked against the compiled kernel's (another process) bit for bit: exit status
-1 if they differ.
+1 if they differ. Both fly ``simulation.trig = "libm"`` (the default before 2026-12-24): the
+floor below counts each stage's sin/cos pair as a polynomial, which is what libm's calls are
+replaced by in that bound (the angle sum, now the default, is about 25 operations a pair).
 
 The floor: on one core of the machine's peak, each kind on its own pipes (AMD Zen 3, 256-bit
 vectors: 4 lanes; 2 FP add pipes, 2 FP multiply pipes, one divider; each libm sin/cos pair
@@ -112,7 +114,7 @@ def count(scenario: str, steps: int) -> tuple[collections.Counter, int]:
         for j in range(n):
             B[(P0 + j) * W + ln] = F(float(p[j]))
 
-    sc = load_scenario(scenario)
+    sc = load_scenario(scenario).replace(**{"simulation.trig": "libm"})  # (see _LIBM)
     key = driver_of(sc)
     drv = kernels.kernel(key)
     fake = {"get": get, "put": put, "par": par, "opaque": lambda x: x,
@@ -130,7 +132,7 @@ def count(scenario: str, steps: int) -> tuple[collections.Counter, int]:
         load_params(B, ln, P[ln], drv.N_P)
     dense = bool(P[0, kernels.disturbance.P_OBS_BLOCK] == 0.0)
     ratio = int(round(sc.simulation.control_period_s / sc.simulation.dt_s))
-    fly = getattr(drv, f"_fly_block__{int(dense)}0")  # (libm trig: simulation.trig's default)
+    fly = getattr(drv, f"_fly_block__{int(dense)}0")  # (the libm entry)
     COUNT.clear()
     fly(B, sc.simulation.dt_s, ratio, steps, 1, S, R, idx, W, False)
     return COUNT.copy(), steps * W, S
@@ -141,7 +143,7 @@ import sys, numpy as np
 from adaptquad.kernels import kernel, layout
 from adaptquad.scenario import load_scenario
 from adaptquad.simulate import build_params, driver_of
-sc = load_scenario(sys.argv[1])
+sc = load_scenario(sys.argv[1]).replace(**{"simulation.trig": "libm"})
 drv = kernel(driver_of(sc))
 P = np.tile(build_params(sc), (layout.W, 1))
 S, R = drv.empty_outputs(layout.W, 0)

@@ -424,12 +424,13 @@ def test_reproduce_existing_needs_force(tmp_path, monkeypatch, capsys):
     _one_error(capsys, "--force")
 
 
-@pytest.mark.parametrize("trig", ["libm", "angle-sum"])
+@pytest.mark.parametrize("trig", ["libm", "angle-sum", "auto"])
 def test_bench_json(capsys, trig):
     assert main(["bench", "--flights", "4", "--json", "--trig", trig]) == 0
     data = json.loads(capsys.readouterr().out)
     assert isinstance(data, dict) and data
-    assert data["trig"] == trig
+    # the trig flown: "auto" is the angle sum on sim3's eq. 6
+    assert data["trig"] == {"auto": "angle-sum"}.get(trig, trig)
     # the baseline and the agreement check fly adaptquad.reference_model
     assert data["agreement_ok"] and data["max_abs_state_diff"] < 1e-6
     assert data["baseline_flights"] >= 1 and data["baseline_flight_steps_per_s"] > 0
@@ -440,14 +441,14 @@ def test_bench_text(monkeypatch, capsys, tmp_path):
 
     seen = {}
 
-    def fake(n_flights=256, trig="libm"):
+    def fake(n_flights=256, trig="auto"):
         seen.update(n_flights=n_flights, trig=trig)
         return {"n_flights": n_flights, "flight_steps_per_s": 1.0e6}
 
     monkeypatch.setattr(adaptquad.bench, "run_bench", fake)
     monkeypatch.setattr(adaptquad.bench, "format_report", lambda d: f"flights {d['n_flights']}\n")
     assert main(["bench", "--flights", "7"]) == 0
-    assert seen == {"n_flights": 7, "trig": "libm"}
+    assert seen == {"n_flights": 7, "trig": "auto"}
     assert capsys.readouterr().out.strip() == "flights 7"
     assert main(["bench", "--flights", "7", "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == {"n_flights": 7, "flight_steps_per_s": 1.0e6}

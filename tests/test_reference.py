@@ -85,16 +85,16 @@ CASES = {"sim1": (_sim1, 1e-10, None), "sim2": (_sim2, 1e-8, None),
          "adapt-off": (_adapt_off, 1e-8, None)}
 
 
-def _angle_sum(make):
-    return lambda: make().replace(**{"simulation.trig": "angle-sum"})
+def _libm(make):
+    return lambda: make().replace(**{"simulation.trig": "libm"})
 
 
-# simulation.trig = "angle-sum" (the kernel's later RK4 stages' trig by the angle sum) is held
-# to the same bounds: its difference from libm's (~1e-14 in the states, test_trig_sum.py) is far
-# below the integration error. sim3 (block-diagonal observer) and variants (the general
-# observer's entry, a hold of two RK4 steps)
-CASES.update({f"{k}+angle-sum": (_angle_sum(CASES[k][0]), *CASES[k][1:])
-              for k in ("sim3", "variants")})
+# the cases above fly the default trig (simulation.trig = "auto": the angle sum on eq. 6, the
+# kernel's later RK4 stages' trig from a libm base); simulation.trig = "libm" is held to the
+# same bounds: the two differ by ~1e-14 in the states (test_trig_sum.py), far below the
+# integration error. sim3 (block-diagonal observer) and variants (the general observer's entry,
+# a hold of two RK4 steps)
+CASES.update({f"{k}+libm": (_libm(CASES[k][0]), *CASES[k][1:]) for k in ("sim3", "variants")})
 
 
 @pytest.fixture(scope="module", params=sorted(CASES))
@@ -146,7 +146,8 @@ def test_scenario_features_exercised(pair):
     """Each case really contains what it claims to test."""
     name, sc, r, ref, _ = pair
     name, _, trig = name.partition("+")
-    assert sc.simulation.trig == (trig or "libm")
+    assert sc.simulation.trig == (trig or "auto")
+    assert build_params(sc)[K.P_TRIG_SUM] == (0.0 if trig == "libm" else 1.0)
     # kernel observer/exosystem path: general 8x8 for "variants", block-diagonal otherwise
     assert build_params(sc)[K.P_OBS_BLOCK] == (0.0 if name == "variants" else 1.0)
     if name == "sim1":

@@ -95,7 +95,7 @@ def test_plan_groups_blocks_by_their_flights():
                                                                        if dense[i]]
     seen = []
     for start, cnt, d, used, ts in blocks:
-        assert not ts  # (simulation.trig: test_trig_sum.py)
+        assert ts  # sim3's default trig, the angle sum (simulation.trig: test_trig_sum.py)
         fl = order[start:start + cnt]
         assert 1 <= cnt <= mod.W
         assert np.all(dense[fl] == d)

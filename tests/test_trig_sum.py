@@ -134,8 +134,8 @@ def test_flights_agree_with_libm(dt):
     # far below INC_MAX: only a diverging flight's lane takes the fallback, tested above), far
     # below RK4's own error against the reference (test_reference.py: 1e-7 on sim3)
     over = {"simulation.dt_s": dt, "simulation.control_period_s": dt}
-    a = simulate(_sim3(**over))
-    b = simulate(_sim3(**over, **{"simulation.trig": "angle-sum"}))
+    a = simulate(_sim3(**over, **{"simulation.trig": "libm"}))
+    b = simulate(_sim3(**over))  # the default (auto): the angle sum on eq. 6
     assert a.status == b.status == "ok"
     diff = np.max(np.abs(a.states - b.states))
     assert 0.0 < diff < 1e-12, diff
@@ -146,7 +146,8 @@ def test_xy_off_rows_agree_with_libm():
     # the tuning's rows (x, y off: psi's trig unused) take the other lane loop
     P = np.tile(build_params(_sim3()), (3, 1))
     P[:, K.P_XY_ON] = 0.0
-    P[1:, K.P_TRIG_SUM] = 1.0
+    assert np.all(P[:, K.P_TRIG_SUM] == 1.0)  # the default
+    P[0, K.P_TRIG_SUM] = 0.0
     mod = kernel(driver_of(_sim3()))
     S, R = mod.empty_outputs(3, 0)
     mod.fly_batch(P, 1e-3, 1, 5000, 1, S, R)
@@ -158,8 +159,8 @@ def test_xy_off_rows_agree_with_libm():
 def test_a_flight_does_not_depend_on_the_others_trig():
     # blocks hold one trig each (driver.plan): a flight's result is its own whatever the batch
     sc = _sim3()
-    P1 = build_params(sc)
-    P2 = build_params(sc.replace(**{"simulation.trig": "angle-sum"}))
+    P1 = build_params(sc.replace(**{"simulation.trig": "libm"}))
+    P2 = build_params(sc)
     assert P1[K.P_TRIG_SUM] == 0.0 and P2[K.P_TRIG_SUM] == 1.0
     mod = kernel("adaptive")
     mixed = np.array([P1, P2, P1, P2, P2, P1] * 3)
@@ -179,10 +180,21 @@ def test_a_flight_does_not_depend_on_the_others_trig():
 def test_the_option_is_checked():
     with pytest.raises(ConfigError, match="simulation.trig") as e:
         _sim3(**{"simulation.trig": "fast"})
-    assert "'libm', 'angle-sum'" in str(e.value)
+    assert "'auto', 'libm', 'angle-sum'" in str(e.value)
     with pytest.raises(ConfigError, match="plant.dynamics") as e:
         _sim3(**{"simulation.trig": "angle-sum", "plant.dynamics": "rigid-body"})
     assert e.value.field == "simulation.trig"
+
+
+def test_auto_is_the_angle_sum_on_eq6_only():
+    # the default: eq. 6 flies the angle sum; the rigid body (its trig from its quaternion) libm
+    for sc in (_sim3(), load_scenario("sim1"), load_scenario("sim3-uncertain")):
+        assert sc.simulation.trig == "auto" and sc.angle_sum
+        assert build_params(sc)[K.P_TRIG_SUM] == 1.0
+    rb = _sim3(**{"plant.dynamics": "rigid-body"})
+    assert not rb.angle_sum and build_params(rb)[K.P_TRIG_SUM] == 0.0
+    assert not load_scenario("figure8").angle_sum
+    assert not _sim3(**{"simulation.trig": "libm"}).angle_sum
     # a driver whose plant has no angle sum refuses such rows with a clear error
     rb = kernel(driver_of(_sim3(**{"plant.dynamics": "rigid-body"})))
     P = build_params(_sim3(**{"plant.dynamics": "rigid-body"}))[None, :].copy()

@@ -158,7 +158,7 @@ def run_bench(n_flights: int = 512, seed: int = 0,
               baseline_flights: int = 3, duration_s: float | None = None,
               repeats: int = 5, n_flights_1thread: int | None = 64,
               agreement_duration_s: float = 2.0, verbose: bool = False,
-              trig: str = "libm") -> dict:
+              trig: str = "auto") -> dict:
     """Run the benchmark; returns a dict (see the module docstring and ``format_report``).
 
     ``n_flights`` 512 by default: 64 blocks of 8 flights, enough per thread that the two threads
@@ -166,8 +166,9 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     ``duration_s`` None: the scenario's 15 s. ``n_flights_1thread``: flights of the one-thread
     run (a throughput per flight-step does not depend on the batch size on one thread; None:
     ``n_flights``). ``agreement_duration_s``: the span of the tight piecewise reference check.
-    ``trig``: the kernel's ``simulation.trig`` (``"libm"`` or ``"angle-sum"``; the baseline
-    and the references are unchanged).
+    ``trig``: the kernel's ``simulation.trig`` (``"auto"``, sim3's default: the angle sum;
+    ``"libm"`` or ``"angle-sum"``; the baseline and the references are unchanged); the result's
+    ``trig`` is the one flown.
     """
     check_bench_memory(n_flights)
     t_start = time.perf_counter()
@@ -190,7 +191,7 @@ def run_bench(n_flights: int = 512, seed: int = 0,
         "duration_s": duration,
         "dt_s": dt,
         "control_period_s": sim.control_period_s,
-        "trig": sim.trig,
+        "trig": "angle-sum" if sc.angle_sum else "libm",
         "threads": threads,
         "cpu": cpu_model(),
         "cpu_count": os.cpu_count(),

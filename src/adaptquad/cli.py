@@ -509,8 +509,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", action="store_true", help="print the result as JSON")
     sp.add_argument("--out", metavar="FILE",
                     help="also write the result as JSON to FILE (even with --quiet)")
-    sp.add_argument("--trig", choices=("libm", "angle-sum"), default="libm",
-                    help="the kernel's simulation.trig (default libm)")
+    sp.add_argument("--trig", choices=("auto", "libm", "angle-sum"), default="auto",
+                    help="the kernel's simulation.trig (default auto: the angle sum on sim3's "
+                         "eq. 6)")
     return p
 
 

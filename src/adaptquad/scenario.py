@@ -178,17 +178,18 @@ def _matrix(field_name: str, value: Any, shape) -> tuple:
 @dataclass(frozen=True)
 class Simulation:
     """Integration settings. duration_s > 0; dt_s > 0; control_period_s = k dt_s, k integer;
-    trig: how the plant's sin / cos of the angles are evaluated at the RK4 stages, ``"libm"``
-    (the C library's at every stage, the default) or ``"angle-sum"`` (the C library's at every
-    16th step, the angle sum from it at every other stage: about 1.8x the default's
-    flight-steps per second on eq. 6, each value within 2^-53 of libm's;
-    ``plant.dynamics = "paper"`` only)."""
+    trig: how eq. 6's sin / cos of the angles are evaluated at the RK4 stages, ``"angle-sum"``
+    (the C library's at every 16th step, the angle sum from it at every other stage: about 1.8x
+    libm's flight-steps per second, each value within 2^-53 of libm's; ``plant.dynamics =
+    "paper"`` only), ``"libm"`` (the C library's at every stage: the default before 2026-12-24,
+    for the earlier releases' numbers bit for bit) or ``"auto"`` (the default: the angle sum on
+    eq. 6; the rigid body computes its trig from its quaternion and has no choice)."""
 
     duration_s: float = 15.0
     dt_s: float = 1e-3
     control_period_s: float = 1e-3
     record_every: int = 1
-    trig: str = "libm"
+    trig: str = "auto"
 
     def __post_init__(self):
         d = check_finite("simulation.duration_s", self.duration_s)
@@ -218,7 +219,7 @@ class Simulation:
                 or self.record_every < 1:
             raise ConfigError("simulation.record_every", self.record_every,
                               "must be an integer >= 1")
-        _choice("simulation.trig", self.trig, ("libm", "angle-sum"))
+        _choice("simulation.trig", self.trig, ("auto", "libm", "angle-sum"))
         n_ctrl = -(-int(round(steps)) // ratio)
         if self.record_every > n_ctrl:
             raise ConfigError("simulation.record_every", self.record_every,
@@ -1432,6 +1433,13 @@ class Scenario:
         """a(0) = [m, Ixx, Iyy, Izz]."""
         v = self.vehicle
         return np.array([v.m, v.Ixx, v.Iyy, v.Izz])
+
+    @property
+    def angle_sum(self) -> bool:
+        """The kernel evaluates eq. 6's stage trig by the angle sum: ``simulation.trig =
+        "angle-sum"``, or ``"auto"`` (the default) on eq. 6."""
+        t = self.simulation.trig
+        return t == "angle-sum" or (t == "auto" and self.plant.dynamics == "paper")
 
     @property
     def initial_estimates(self) -> np.ndarray:

@@ -168,7 +168,7 @@ def build_params(sc: Scenario, dt: float | None = None) -> np.ndarray:
     P[K.P_B_PLANT], P[K.P_D_PLANT], P[K.P_JR_PLANT] = v.b, v.d, v.Jr
     P[K.P_PLANT_ALLOC] = 0.0
     P[K.P_PRIORITY] = 1.0 if sc.rotors.priority == "attitude" else 0.0
-    P[K.P_TRIG_SUM] = 1.0 if sc.simulation.trig == "angle-sum" else 0.0
+    P[K.P_TRIG_SUM] = 1.0 if sc.angle_sum else 0.0
     pl = sc.plant  # the rigid body's effects (read only by its driver)
     P[KR.P_TAU_M] = pl.tau_m_s
     P[KR.P_DRAG_LIN:KR.P_DRAG_LIN + 3] = pl.drag_linear_N_s_m
