@@ -424,7 +424,7 @@ def test_reproduce_existing_needs_force(tmp_path, monkeypatch, capsys):
     _one_error(capsys, "--force")
 
 
-@pytest.mark.parametrize("trig", ["libm", "angle-sum", "auto"])
+@pytest.mark.parametrize("trig", ["libm", "auto"])
 def test_bench_json(capsys, trig):
     assert main(["bench", "--flights", "4", "--json", "--trig", trig]) == 0
     data = json.loads(capsys.readouterr().out)
@@ -434,6 +434,12 @@ def test_bench_json(capsys, trig):
     # the baseline and the agreement check fly adaptquad.reference_model
     assert data["agreement_ok"] and data["max_abs_state_diff"] < 1e-6
     assert data["baseline_flights"] >= 1 and data["baseline_flight_steps_per_s"] > 0
+    # the baseline's set flown 3 times, each beside a kernel call: the speedup is the pairs'
+    # median
+    assert data["baseline_repeats"] == len(data["baseline_wall_s_all"]) == 3
+    ratios = data["speedup_vs_baseline_all"]
+    assert len(ratios) == 3 and min(ratios) > 0
+    assert data["speedup_vs_baseline"] == sorted(ratios)[1]
 
 
 def test_bench_text(monkeypatch, capsys, tmp_path):

@@ -14,7 +14,9 @@
   right-hand side (continuous in time): :meth:`adaptquad.reference_model.ReferenceModel.
   run_continuous`, on a fixed set of flights (sim3 with the paper's row-1 gains, and with
   (Lambda, Gamma1, K_D) scaled by 0.5 and by 2: ``BASELINE_GAIN_FACTORS``), so that its cost, and
-  the speed-up against it, do not depend on random draws;
+  the speed-up against it, do not depend on random draws; the set is flown ``baseline_repeats``
+  times, each right after one kernel call, and the speed-up is the median of those pairs'
+  ratios (so that a drift of the host's speed during the run does not enter it);
 * agreement: the tight-tolerance reference (DOP853, rtol 1e-10, atol 1e-12) with the kernel's
   zero-order hold, integrated piecewise over each step (:func:`adaptquad.reference_model.
   ReferenceModel.run`) of the same flights, against the kernel's final states (28: plant 12,
@@ -158,7 +160,7 @@ def run_bench(n_flights: int = 512, seed: int = 0,
               baseline_flights: int = 3, duration_s: float | None = None,
               repeats: int = 5, n_flights_1thread: int | None = 64,
               agreement_duration_s: float = 2.0, verbose: bool = False,
-              trig: str = "auto") -> dict:
+              trig: str = "auto", baseline_repeats: int = 3) -> dict:
     """Run the benchmark; returns a dict (see the module docstring and ``format_report``).
 
     ``n_flights`` 512 by default: 64 blocks of 8 flights, enough per thread that the two threads
@@ -168,7 +170,9 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     ``n_flights``). ``agreement_duration_s``: the span of the tight piecewise reference check.
     ``trig``: the kernel's ``simulation.trig`` (``"auto"``, sim3's default: the angle sum;
     ``"libm"`` or ``"angle-sum"``; the baseline and the references are unchanged); the result's
-    ``trig`` is the one flown.
+    ``trig`` is the one flown. ``baseline_repeats``: times the baseline's set is flown, each
+    right after one kernel call on the stable flights; ``speedup_vs_baseline`` is the median of
+    those pairs' ratios (the host's speed drifts between timings minutes apart).
     """
     check_bench_memory(n_flights)
     t_start = time.perf_counter()
@@ -304,26 +308,40 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     out["baseline_method"] = (f"solve_ivp RK45 rtol {BASELINE_RTOL:g} atol {BASELINE_ATOL:g}, "
                               "numpy, controller inside the RHS (continuous), one call per flight")
     out["baseline_gain_factors"] = list(factors)
-    bl_wall = 0.0
-    bl_time = 0.0
+    # the ratio of two timings taken minutes apart moves with the host's speed (a VM's
+    # neighbours: 20-30 % within a run was seen), so each repeat times the baseline's set right
+    # after one kernel call on the stable flights, and the speedup is the median of the pairs'
+    # ratios
+    bl_walls, kern_walls = [], []
+    bl_time = duration * len(factors)
     bl_nfev = []
     bl_diff = []
-    for i, f in enumerate(factors):
-        sci = _with_gains_of(sc, P_bl[i])
+    for rep in range(max(1, baseline_repeats) if len(factors) else 0):
         t0 = time.perf_counter()
-        yb, nfev, status = baseline_flight(sci, duration)
-        bl_wall += time.perf_counter() - t0
-        bl_time += duration
-        bl_nfev.append(int(nfev))
-        bl_diff.append(float(np.max(np.abs(yb - S_bl[i, K.S_Y:K.S_Y + KA.N_Y]))))
-        log(f"baseline flight (gains x {f:g}): nfev {nfev}, status {status}")
+        _run_kernel(P_stab, dt, ratio, n_steps)
+        kern_walls.append(time.perf_counter() - t0)
+        bw = 0.0
+        for i, f in enumerate(factors):
+            sci = _with_gains_of(sc, P_bl[i])
+            t0 = time.perf_counter()
+            yb, nfev, status = baseline_flight(sci, duration)
+            bw += time.perf_counter() - t0
+            if rep == 0:
+                bl_nfev.append(int(nfev))
+                bl_diff.append(float(np.max(np.abs(yb - S_bl[i, K.S_Y:K.S_Y + KA.N_Y]))))
+                log(f"baseline flight (gains x {f:g}): nfev {nfev}, status {status}")
+        bl_walls.append(bw)
     out["baseline_flights"] = len(factors)
-    out["baseline_wall_s"] = bl_wall
+    out["baseline_repeats"] = len(bl_walls)
+    out["baseline_wall_s"] = statistics.median(bl_walls) if bl_walls else 0.0
+    out["baseline_wall_s_all"] = bl_walls
     out["baseline_nfev"] = bl_nfev
-    if bl_wall > 0:
-        out["baseline_flight_steps_per_s"] = (bl_time / dt) / bl_wall
-        out["speedup_vs_baseline"] = out["kernel_flight_steps_per_s"] / \
-            out["baseline_flight_steps_per_s"]
+    if bl_walls and min(bl_walls) > 0:
+        bl_rate = [(bl_time / dt) / w for w in bl_walls]
+        out["baseline_flight_steps_per_s"] = statistics.median(bl_rate)
+        out["speedup_vs_baseline_all"] = [st["flight_steps"] / kw / r
+                                          for kw, r in zip(kern_walls, bl_rate)]
+        out["speedup_vs_baseline"] = statistics.median(out["speedup_vs_baseline_all"])
         out["speedup_vs_baseline_1thread"] = out["kernel_flight_steps_per_s_1thread"] / \
             out["baseline_flight_steps_per_s"]
     else:
