@@ -5,7 +5,9 @@
 The same 512 sim3 flights (Table 2 row-1 gains, initial roll, pitch and yaw uniform in
 +-15 deg, seed 0; 15 s at 1 ms), flown by the adaptive controller on:
 
-- ``paper``: eq. 6 (the reproduction's plant);
+- ``paper``: eq. 6 (the reproduction's plant), with its default trig (the angle sum since
+  2026-12-24), and ``paper, libm`` (``simulation.trig = "libm"``, the default when issue 12's
+  2x target was set: the ratios to it are the ``ratio_to_paper_libm`` column);
 - ``rigid-body``: the Newton-Euler rigid body, no effects;
 - ``rigid-body, all effects``: rotor lag 0.03 s, linear drag [0.1, 0.1, 0.2] N s/m, rotor drag
   1e-4 N s^2/m, wind [2, 0, 0] m/s;
@@ -15,7 +17,8 @@ The same 512 sim3 flights (Table 2 row-1 gains, initial roll, pitch and yaw unif
   and its command filter, its own gains), 15 s of it.
 
 Each: one warm call (compiles or loads the driver), then ``--repeats`` timed calls of
-``fly_batch``; the median, in ns per flight-step, and its ratio to ``paper``. The flights are
+``fly_batch``; the median, in ns per flight-step, and its ratios to ``paper`` and to
+``paper, libm``. The flights are
 chosen so that every one completes on every plant (with gains drawn from [0.1, 5]^3, as in
 ``kernel_ab.py``, the rotor lag makes almost all of them diverge; a diverged lane keeps
 computing until its block ends, which would inflate the cost per integrated step).
@@ -66,6 +69,7 @@ def main(argv=None) -> int:
                "plant.wind_m_s": [2.0, 0.0, 0.0]}
     configs = {
         "paper": sim3,
+        "paper, libm": sim3.replace(**{"simulation.trig": "libm"}),
         "rigid-body": sim3.replace(**{"plant.dynamics": "rigid-body"}),
         "rigid-body, all effects": sim3.replace(**effects),
         "rigid-body, all effects, turbulence, sensors": sim3.replace(**effects, **SENSORS),
@@ -91,8 +95,10 @@ def main(argv=None) -> int:
         out[label] = {"ns_per_flight_step": 1e9 * med / steps, "median_s": med,
                       "flight_steps": steps, "ok": int(np.sum(S[:, K.S_STATUS] == 0))}
     base = out["paper"]["ns_per_flight_step"]
+    base_libm = out["paper, libm"]["ns_per_flight_step"]
     for v in out.values():
         v["ratio_to_paper"] = v["ns_per_flight_step"] / base
+        v["ratio_to_paper_libm"] = v["ns_per_flight_step"] / base_libm
     meta = {"cpu": _cpu(), "threads": _threads(), "flights": a.flights, "repeats": a.repeats}
     if a.json:
         print(json.dumps({"meta": meta, "results": out}, indent=2))
@@ -101,7 +107,8 @@ def main(argv=None) -> int:
               f"{meta['cpu']}, median of {a.repeats}")
         for label, v in out.items():
             print(f"  {label:46s} {v['ns_per_flight_step']:7.1f} ns/flight-step  "
-                  f"x{v['ratio_to_paper']:.2f}  ({v['ok']} of {a.flights} completed)")
+                  f"x{v['ratio_to_paper']:.2f} (libm's x{v['ratio_to_paper_libm']:.2f})  "
+                  f"({v['ok']} of {a.flights} completed)")
     return 0
 
 

@@ -1,6 +1,6 @@
 """Bit-identity of two source trees: capture the kernel's outputs on many configurations, compare.
 
-    PYTHONPATH=OLD/src python bench/golden.py capture old.npz
+    PYTHONPATH=OLD/src python bench/golden.py capture old.npz [--variants] [--set FIELD=VALUE]
     PYTHONPATH=NEW/src python bench/golden.py capture new.npz
     python bench/golden.py compare old.npz new.npz      # exit status 1 if any array differs
 
@@ -65,7 +65,7 @@ def _summaries(S, prefix: str, out: dict) -> None:
             out[f"{prefix}S.{f}"] = v
 
 
-def capture(path: str, variants: bool = False) -> int:
+def capture(path: str, variants: bool = False, sets: dict | None = None) -> int:
     from adaptquad.scenario import load_scenario
     from adaptquad.simulate import build_params, set_gains, simulate, simulate_batch
 
@@ -73,6 +73,7 @@ def capture(path: str, variants: bool = False) -> int:
     cfgs = variant_configurations() if variants else configurations()
     records = (*RECORDS, "measured") if variants else RECORDS
     for i, (name, overrides) in enumerate(cfgs):
+        overrides = {**overrides, **(sets or {})}
         sc = load_scenario(name).replace(**overrides) if overrides else load_scenario(name)
         r = simulate(sc)
         key = f"{i}:{name}:{overrides}:"
@@ -81,7 +82,7 @@ def capture(path: str, variants: bool = False) -> int:
                 out[key + f] = np.asarray(getattr(r, f))
         _summaries(simulate_batch(np.tile(build_params(sc), (37, 1)), sc), key, out)
     if not variants:
-        sc = load_scenario("sim3")
+        sc = load_scenario("sim3").replace(**(sets or {}))
         P = np.tile(build_params(sc), (300, 1))
         set_gains(P, ["lambda", "gamma1", "k_d"],
                   np.random.default_rng(0).uniform(0.1, 5, (300, 3)))
@@ -116,12 +117,16 @@ def main(argv=None) -> int:
     c.add_argument("out")
     c.add_argument("--variants", action="store_true",
                    help="the plant and reference variants instead (variant_configurations)")
+    c.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="a scenario field for every configuration (repeatable; VALUE a string), "
+                        "e.g. simulation.trig=libm")
     m = sub.add_parser("compare")
     m.add_argument("a")
     m.add_argument("b")
     args = ap.parse_args(argv)
     if args.cmd == "capture":
-        return capture(args.out, args.variants)
+        return capture(args.out, args.variants,
+                       dict(kv.split("=", 1) for kv in args.set))
     return compare(args.a, args.b)
 
 

@@ -181,24 +181,14 @@ def test_the_option_is_checked():
     with pytest.raises(ConfigError, match="simulation.trig") as e:
         _sim3(**{"simulation.trig": "fast"})
     assert "'auto', 'libm', 'angle-sum'" in str(e.value)
-    with pytest.raises(ConfigError, match="plant.dynamics") as e:
-        _sim3(**{"simulation.trig": "angle-sum", "plant.dynamics": "rigid-body"})
-    assert e.value.field == "simulation.trig"
 
 
-def test_auto_is_the_angle_sum_on_eq6_only():
-    # the default: eq. 6 flies the angle sum; the rigid body (its trig from its quaternion) libm
-    for sc in (_sim3(), load_scenario("sim1"), load_scenario("sim3-uncertain")):
+def test_auto_is_the_angle_sum():
+    # the default: eq. 6 and the rigid body fly the angle sum; "libm" the C library's
+    for sc in (_sim3(), load_scenario("sim1"), load_scenario("sim3-uncertain"),
+               _sim3(**{"plant.dynamics": "rigid-body"}), load_scenario("figure8")):
         assert sc.simulation.trig == "auto" and sc.angle_sum
         assert build_params(sc)[K.P_TRIG_SUM] == 1.0
-    rb = _sim3(**{"plant.dynamics": "rigid-body"})
-    assert not rb.angle_sum and build_params(rb)[K.P_TRIG_SUM] == 0.0
-    assert not load_scenario("figure8").angle_sum
-    assert not _sim3(**{"simulation.trig": "libm"}).angle_sum
-    # a driver whose plant has no angle sum refuses such rows with a clear error
-    rb = kernel(driver_of(_sim3(**{"plant.dynamics": "rigid-body"})))
-    P = build_params(_sim3(**{"plant.dynamics": "rigid-body"}))[None, :].copy()
-    P[0, K.P_TRIG_SUM] = 1.0
-    S, R = rb.empty_outputs(1, 0)
-    with pytest.raises(ValueError, match="angle-sum"):
-        rb.fly_batch(P, 1e-3, 1, 10, 1, S, R)
+    for dyn in ("paper", "rigid-body"):
+        sc = _sim3(**{"simulation.trig": "libm", "plant.dynamics": dyn})
+        assert not sc.angle_sum and build_params(sc)[K.P_TRIG_SUM] == 0.0

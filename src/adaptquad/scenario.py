@@ -178,12 +178,12 @@ def _matrix(field_name: str, value: Any, shape) -> tuple:
 @dataclass(frozen=True)
 class Simulation:
     """Integration settings. duration_s > 0; dt_s > 0; control_period_s = k dt_s, k integer;
-    trig: how eq. 6's sin / cos of the angles are evaluated at the RK4 stages, ``"angle-sum"``
-    (the C library's at every 16th step, the angle sum from it at every other stage: about 1.8x
-    libm's flight-steps per second, each value within 2^-53 of libm's; ``plant.dynamics =
-    "paper"`` only), ``"libm"`` (the C library's at every stage: the default before 2026-12-24,
-    for the earlier releases' numbers bit for bit) or ``"auto"`` (the default: the angle sum on
-    eq. 6; the rigid body computes its trig from its quaternion and has no choice)."""
+    trig: how the angles' functions are evaluated at the RK4 stages, ``"angle-sum"`` (eq. 6:
+    sin / cos by the C library at every 16th step, the angle sum from it at every other stage,
+    each value within 2^-53 of libm's; the rigid body: its Euler angles at a stage by their
+    difference from the step's start, atan of a small argument by its series, instead of libm's
+    atan2 / asin), ``"libm"`` (the C library's at every stage: the default before 2026-12-24,
+    for the earlier releases' numbers bit for bit) or ``"auto"`` (the default: the angle sum)."""
 
     duration_s: float = 15.0
     dt_s: float = 1e-3
@@ -1322,10 +1322,6 @@ class Scenario:
 
     def _check_cross_fields(self) -> None:
         """Constraints between sections (the ones within a section are checked there)."""
-        if self.simulation.trig == "angle-sum" and self.plant.dynamics != "paper":
-            raise ConfigError("simulation.trig", self.simulation.trig,
-                              f'"angle-sum" needs plant.dynamics = "paper" (eq. 6); the '
-                              f'{self.plant.dynamics!r} plant computes its own trig')
         d = self.simulation.duration_s
         tdt = self.tuning.dt_s
         if not tdt < d:
@@ -1436,10 +1432,9 @@ class Scenario:
 
     @property
     def angle_sum(self) -> bool:
-        """The kernel evaluates eq. 6's stage trig by the angle sum: ``simulation.trig =
-        "angle-sum"``, or ``"auto"`` (the default) on eq. 6."""
-        t = self.simulation.trig
-        return t == "angle-sum" or (t == "auto" and self.plant.dynamics == "paper")
+        """The kernel evaluates the stages' angles and trig by the angle sum (``simulation.trig =
+        "angle-sum"`` or ``"auto"``, the default; :class:`Simulation`)."""
+        return self.simulation.trig != "libm"
 
     @property
     def initial_estimates(self) -> np.ndarray:

@@ -150,7 +150,8 @@ def _ref_trig_lanes(B, ts, do_ref):
 
 @register_jitable(**_CONST)
 def _trig_base_lanes(B, ts, do_xy, do_ref):
-    """simulation.trig = "angle-sum", a base step's first stage: libm, saved as the base."""
+    """simulation.trig = "angle-sum", a base step's first stage (every plant.RESYNC-th): the
+    plant's own values (eq. 6: libm's; the rigid body: after_step's), saved as the base."""
     for ln in range(W):
         plant.trig_all(B, ln, do_xy)
     _trig_save_lanes(B)
@@ -199,12 +200,20 @@ def _deriv_lanes(B, dense, m1_used):
         observer.deriv(B, ln, C.estimate(B, ln, YT), dense, m1_used)
 
 
+@register_jitable(**_CONST)
+def _measure_lanes(B):
+    """A control sample's measurement of every lane (the rigid body's sensors: libm's log, sqrt
+    and trig, which keep a loop scalar, so a loop of its own; eq. 6: nothing)."""
+    for ln in range(W):
+        plant.measure(B, ln)
+
+
 # @specialise: dense
 @njit(**_JIT)
 def _ctrl_lanes(B, t, tc, dense):
     """A control sample of every lane: command, composite control, rotors, index terms."""
+    _measure_lanes(B)
     for ln in range(_lanes(B)):
-        plant.measure(B, ln)
         plant.sense_in(B, ln, Y, True)  # the controller sees the measurement (sensors)
         reference.sample(B, ln)
         qd, qd1, qd2 = reference.desired(B, ln)
@@ -448,8 +457,8 @@ def plan(P):
     tsum = P[:, P_TRIG_SUM] != 0.0
     xy = P[:, plant.P_XY_ON] != 0.0
     if tsum.any() and not hasattr(plant, "trig_sum"):
-        raise ValueError(f"simulation.trig = 'angle-sum' is for eq. 6 (plant.dynamics = "
-                         f"'paper'); this driver's plant is {plant.__name__}")
+        raise ValueError(f"simulation.trig = 'angle-sum' needs a plant with trig_sum; this "
+                         f"driver's plant is {plant.__name__}")
     groups, blocks, at = [], [], 0
     for dense, ts, xy_on in itertools.product((False, True), repeat=3):
         fl = np.flatnonzero((blk != dense) & (tsum == ts) & (xy == xy_on))

@@ -36,6 +36,7 @@ from numba import njit
 
 from .layout import DY, YT, Y, ext_states, fmax, fmin, get, par, part_layout, put
 from .plant import (  # noqa: F401  (the plant interface the driver calls: shared with eq. 6)
+    _ANG0,
     _AT,
     _CPHI,
     _CPSI,
@@ -45,6 +46,7 @@ from .plant import (  # noqa: F401  (the plant interface the driver calls: share
     _SPHI,
     _SPSI,
     _STH,
+    _TRIG0,
     _UA,
     _WA,
     P_B_PLANT,
@@ -67,6 +69,7 @@ from .plant import (  # noqa: F401  (the plant interface the driver calls: share
     invert_nominal,
     nominal,
     schedule,
+    trig_save,
 )
 from .plant import init as _paper_init
 from .plant import prepare as _paper_prepare
@@ -384,6 +387,79 @@ def trig(B, ln, do_xy, after_step_done):
     _stash_trig(B, ln, _euler(B, ln, YT, get(B, Y + 5, ln)))
 
 
+# simulation.trig = "angle-sum" (the default, "auto"): a stage's Euler angles by their difference
+# from the step's start (after_step's, by libm), d = atan2(sin(a - a0), cos(a - a0)) with sin and
+# cos of the difference from the rotation's own sines and cosines and the start's, and atan of a
+# small argument by its series: no atan2 / asin calls, so the lane loop vectorises (libm for a
+# lane whose angle moved more than INC_MAX). A base every step (RESYNC = 1): the driver's
+# first stage of a step takes the values after_step (or init, reset) made.
+RESYNC = 1
+INC_MAX = 0.0625  # |tan(a - a0)| beyond which (or not finite, or cos(a - a0) <= 0) libm
+# atan t = t - t^3/3 + ... - t^15/15 ...: for |t| <= 1/16 the first omitted term, t^15 / 15, is
+# below 2^-56 relative
+_A3, _A5, _A7, _A9, _A11, _A13 = (-1.0 / 3.0, 1.0 / 5.0, -1.0 / 7.0, 1.0 / 9.0, -1.0 / 11.0,
+                                  1.0 / 13.0)
+
+
+@njit(**_INL)
+def _atan_near(sd, cd):
+    """atan2(sd, cd) for cd > 0 and |sd / cd| <= INC_MAX (the series of atan), and whether the
+    lane is too far for it (1) or not (0)."""
+    t = sd / cd
+    z = t * t
+    far = int(not (abs(t) <= INC_MAX and cd > 0.0))  # (a NaN is far)
+    return t + t * (z * (_A3 + z * (_A5 + z * (_A7 + z * (_A9 + z * (_A11 + z * _A13)))))), far
+
+
+@njit(**_INL)
+def trig_all(B, ln, do_xy):
+    """A step's first stage: its input is the state after_step (or init, reset) treated, whose
+    Euler rows and trig are already in place."""
+
+
+@njit(**_INL)
+def trig_sum(B, ln, xy):
+    """A stage input's Euler angles, rates and trig, the angles by their difference from the
+    step's start (no calls: vectorises). Returns 1 if the lane is too far (:func:`trig_fix`)."""
+    r11, _, _, r21, _, _, r31, r32, r33 = rotation(
+        get(B, YT + Y_QUAT, ln), get(B, YT + Y_QUAT + 1, ln),
+        get(B, YT + Y_QUAT + 2, ln), get(B, YT + Y_QUAT + 3, ln))
+    sth = -fmax(-1.0, fmin(1.0, r31))
+    cth = math.sqrt(r32 * r32 + r33 * r33)
+    ic = 1.0 / cth
+    sphi, cphi = r32 * ic, r33 * ic
+    spsi, cpsi = r21 * ic, r11 * ic
+    c0f = get(B, _TRIG0, ln)
+    c0t = get(B, _TRIG0 + 1, ln)
+    s0f = get(B, _TRIG0 + 2, ln)
+    s0t = get(B, _TRIG0 + 3, ln)
+    c0p = get(B, _TRIG0 + 4, ln)
+    s0p = get(B, _TRIG0 + 5, ln)
+    dphi, f1 = _atan_near(sphi * c0f - cphi * s0f, cphi * c0f + sphi * s0f)
+    dth, f2 = _atan_near(sth * c0t - cth * s0t, cth * c0t + sth * s0t)
+    dpsi, f3 = _atan_near(spsi * c0p - cpsi * s0p, cpsi * c0p + spsi * s0p)
+    p = get(B, YT + Y_OMEGA, ln)
+    q = get(B, YT + Y_OMEGA + 1, ln)
+    r = get(B, YT + Y_OMEGA + 2, ln)
+    a = (sphi * q + cphi * r) * ic
+    put(B, YT + 3, ln, get(B, _ANG0, ln) + dphi)
+    put(B, YT + 4, ln, get(B, _ANG0 + 1, ln) + dth)
+    put(B, YT + 5, ln, get(B, _ANG0 + 2, ln) + dpsi)  # (psi0 unwrapped: so is psi)
+    put(B, YT + 9, ln, p + sth * a)
+    put(B, YT + 10, ln, cphi * q - sphi * r)
+    put(B, YT + 11, ln, a)
+    _stash_trig(B, ln, (cphi, cth, sphi, sth, cpsi, spsi))
+    return f1 + f2 + f3
+
+
+@njit(**_INL)
+def trig_fix(B, ln, do_xy):
+    """libm (:func:`_euler`) for a lane :func:`trig_sum` found too far from the step's start
+    (its angles' rows, as trig_sum wrote them, are the test: recomputed, not read)."""
+    if trig_sum(B, ln, do_xy) > 0:
+        _stash_trig(B, ln, _euler(B, ln, YT, get(B, Y + 5, ln)))
+
+
 @njit(**_INL)
 def _stash_trig(B, ln, trig6):
     cphi, cth, sphi, sth, cpsi, spsi = trig6
@@ -482,9 +558,15 @@ def reset(B, ln):
 
 @njit(**_INL)
 def init(B, ln):
-    """Start of a flight."""
+    """Start of a flight (with the angle sum, the first step's first stage takes the trig of
+    the initial angles made here, :func:`trig_all`; libm's first stage computes its own)."""
     _paper_init(B, ln)
     _reset_ext(B, ln)
+    phi = par(B, P_X0 + 3, ln)
+    theta = par(B, P_X0 + 4, ln)
+    psi = par(B, P_X0 + 5, ln)
+    _stash_trig(B, ln, (math.cos(phi), math.cos(theta), math.sin(phi), math.sin(theta),
+                        math.cos(psi), math.sin(psi)))
 
 
 @njit(**_INL)
