@@ -131,10 +131,10 @@ _NO_SENSORS = {"plant.sensor_position_noise_m": 0.0, "plant.sensor_velocity_nois
 
 @pytest.mark.parametrize("name", ["sim3-rigid", "figure8-no-sensors", "figure8"])
 def test_flights_agree_with_libm(name):
-    # sim3 on the rigid body (15 s) and figure8 (every effect, 3-D tracking; 10 s) without its
-    # sensors: the two trigs' states within 1e-9 of each other (measured: see the message).
-    # With the sensors on (figure8 as built in) the controller sees the held measurement at
-    # every stage instead of the stage's angles, so nothing reads those: the same flight.
+    # sim3 on the rigid body (15 s), figure8 (every effect, sensors, 3-D tracking; 10 s) and
+    # figure8 without its sensors: the two trigs' states within 1e-9 of each other (measured
+    # 2.1e-15, 8.5e-15 and 1.7e-14). (With the sensors on, the controller sees the held
+    # measurement at every stage, not the stage's angles; after_step's angles are measured.)
     if name.startswith("figure8"):
         sc = load_scenario("figure8").replace(**{"simulation.duration_s": 10.0})
         if name == "figure8-no-sensors":
@@ -147,7 +147,4 @@ def test_flights_agree_with_libm(name):
     assert sc.plant.sensors_on == (name == "figure8")
     diff = np.max(np.abs(a.states - b.states))
     print(name, diff)
-    if sc.plant.sensors_on:
-        assert diff == 0.0
-    else:
-        assert 0.0 < diff < 1e-9, diff
+    assert 0.0 < diff < 1e-9, diff

@@ -288,8 +288,12 @@ def _combine_lanes(B, h6, dense):
     _combine_rows(B, h6, 0, N_Y)
     if N_EXT > 0:
         _combine_rows(B, h6, EXT0, EXT1)
+    n_fix = 0
     for ln in range(_lanes(B)):
-        plant.after_step(B, ln)  # (e.g. the rigid body's Euler rows of its quaternion: libm)
+        n_fix += plant.after_step(B, ln)  # (e.g. the rigid body's Euler rows of its quaternion)
+    if n_fix > 0:  # (libm's calls keep a loop scalar: a loop of their own)
+        for ln in range(W):
+            plant.after_step_fix(B, ln)
     for ln in range(_lanes(B)):  # (one loop: a loop each measured 3 % slower)
         C.after_step(B, ln)
         disturbance.advance(B, ln, dense)

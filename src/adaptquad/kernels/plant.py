@@ -387,7 +387,14 @@ def trig_fix(B, ln, do_xy):
 
 @njit(**_INL)
 def after_step(B, ln):
-    """After each RK4 step: nothing (eq. 6 integrates its 12 states directly)."""
+    """After each RK4 step: nothing (eq. 6 integrates its 12 states directly); 0: no lane for
+    :func:`after_step_fix`."""
+    return 0
+
+
+@njit(**_INL)
+def after_step_fix(B, ln):
+    """Nothing (see :func:`after_step`)."""
 
 
 # sensors (the rigid body's, :func:`.rigid.measure`): eq. 6's controller sees the true state

@@ -36,6 +36,7 @@ from numba import njit
 
 from .layout import DY, YT, Y, ext_states, fmax, fmin, get, par, part_layout, put
 from .plant import (  # noqa: F401  (the plant interface the driver calls: shared with eq. 6)
+    P_TRIG_SUM,
     _ANG0,
     _AT,
     _CPHI,
@@ -107,6 +108,9 @@ PAR, _, SCR, _, REC = part_layout(
         ("sens_meas", 12, "SI", "the measurement the controller sees (held over the period)"),
         ("sens_trig", 6, "-", "cos phi, cos theta, sin phi, sin theta, cos psi, sin psi of it"),
         ("sens_save", 18, "SI", "the true 12 rows and their trig, while the controller runs"),
+        ("euler_k", 1, "-", "steps since after_step's last libm Euler angles (angle sum)"),
+        ("euler_fix", 1, "-", "1: after_step's angles are redone by libm (after_step_fix)"),
+        ("euler_psi", 1, "rad", "psi before after_step (the branch after_step_fix unwraps to)"),
     ],
     record=[("y_meas", 12, "SI", "the measured 12 rows the controller saw (sensors on)")],
 )
@@ -120,6 +124,7 @@ P_SENS_ON, P_SENS_STD, P_SENS_BIAS = PAR["sens_on"], PAR["sens_std"], PAR["sens_
 P_SENS_DELAY, P_SENS_SEED = PAR["sens_delay"], PAR["sens_seed"]
 _SK, _SRING, _SMEAS, _STRIG, _SSAVE = (SCR["sens_k"], SCR["sens_ring"], SCR["sens_meas"],
                                        SCR["sens_trig"], SCR["sens_save"])
+_EK, _EFIX, _EPSI = SCR["euler_k"], SCR["euler_fix"], SCR["euler_psi"]
 R_Y_MEAS = REC["y_meas"]
 EXT = ext_states(
     "rigid",
@@ -421,9 +426,16 @@ def trig_all(B, ln, do_xy):
 def trig_sum(B, ln, xy):
     """A stage input's Euler angles, rates and trig, the angles by their difference from the
     step's start (no calls: vectorises). Returns 1 if the lane is too far (:func:`trig_fix`)."""
+    return _near(B, ln, YT)
+
+
+@njit(**_INL)
+def _near(B, ln, base):
+    """:func:`_euler` of the state in rows ``base`` with the angles by their difference from the
+    step's start (the angle sum's base, :func:`trig_save`); 1 if too far from it, else 0."""
     r11, _, _, r21, _, _, r31, r32, r33 = rotation(
-        get(B, YT + Y_QUAT, ln), get(B, YT + Y_QUAT + 1, ln),
-        get(B, YT + Y_QUAT + 2, ln), get(B, YT + Y_QUAT + 3, ln))
+        get(B, base + Y_QUAT, ln), get(B, base + Y_QUAT + 1, ln),
+        get(B, base + Y_QUAT + 2, ln), get(B, base + Y_QUAT + 3, ln))
     sth = -fmax(-1.0, fmin(1.0, r31))
     cth = math.sqrt(r32 * r32 + r33 * r33)
     ic = 1.0 / cth
@@ -438,18 +450,18 @@ def trig_sum(B, ln, xy):
     dphi, f1 = _atan_near(sphi * c0f - cphi * s0f, cphi * c0f + sphi * s0f)
     dth, f2 = _atan_near(sth * c0t - cth * s0t, cth * c0t + sth * s0t)
     dpsi, f3 = _atan_near(spsi * c0p - cpsi * s0p, cpsi * c0p + spsi * s0p)
-    p = get(B, YT + Y_OMEGA, ln)
-    q = get(B, YT + Y_OMEGA + 1, ln)
-    r = get(B, YT + Y_OMEGA + 2, ln)
+    p = get(B, base + Y_OMEGA, ln)
+    q = get(B, base + Y_OMEGA + 1, ln)
+    r = get(B, base + Y_OMEGA + 2, ln)
     a = (sphi * q + cphi * r) * ic
-    put(B, YT + 3, ln, get(B, _ANG0, ln) + dphi)
-    put(B, YT + 4, ln, get(B, _ANG0 + 1, ln) + dth)
-    put(B, YT + 5, ln, get(B, _ANG0 + 2, ln) + dpsi)  # (psi0 unwrapped: so is psi)
-    put(B, YT + 9, ln, p + sth * a)
-    put(B, YT + 10, ln, cphi * q - sphi * r)
-    put(B, YT + 11, ln, a)
+    put(B, base + 3, ln, get(B, _ANG0, ln) + dphi)
+    put(B, base + 4, ln, get(B, _ANG0 + 1, ln) + dth)
+    put(B, base + 5, ln, get(B, _ANG0 + 2, ln) + dpsi)  # (psi0 unwrapped: so is psi)
+    put(B, base + 9, ln, p + sth * a)
+    put(B, base + 10, ln, cphi * q - sphi * r)
+    put(B, base + 11, ln, a)
     _stash_trig(B, ln, (cphi, cth, sphi, sth, cpsi, spsi))
-    return f1 + f2 + f3
+    return min(f1 + f2 + f3, 1)
 
 
 @njit(**_INL)
@@ -471,10 +483,17 @@ def _stash_trig(B, ln, trig6):
     put(B, _SPSI, ln, spsi)
 
 
+REBASE = 16  # steps between two of after_step's libm Euler angles (angle sum)
+
+
 @njit(**_INL)
 def after_step(B, ln):
     """After each RK4 step: renormalise q; the Euler rows of the new state and their cosines
-    and sines (the next step's first stage uses them: :func:`trig`)."""
+    and sines (the next step's first stage uses them: :func:`trig`). With the angle sum, the
+    angles by their difference from the step's start (no calls: the lane loop vectorises), by
+    libm every REBASE-th step (so that the roundings of the chained differences stay within a
+    few ulp) and for a lane too far; libm's trig: every step. Returns 1 if the lane's rows are
+    to be redone by libm (:func:`after_step_fix`), else 0."""
     qw = get(B, Y + Y_QUAT, ln)
     qx = get(B, Y + Y_QUAT + 1, ln)
     qy = get(B, Y + Y_QUAT + 2, ln)
@@ -484,7 +503,22 @@ def after_step(B, ln):
     put(B, Y + Y_QUAT + 1, ln, qx * n)
     put(B, Y + Y_QUAT + 2, ln, qy * n)
     put(B, Y + Y_QUAT + 3, ln, qz * n)
-    _stash_trig(B, ln, _euler(B, ln, Y, get(B, Y + 5, ln)))
+    put(B, _EPSI, ln, get(B, Y + 5, ln))
+    k = get(B, _EK, ln) + 1.0
+    rebase = k >= REBASE
+    put(B, _EK, ln, 0.0 if rebase else k)
+    far = _near(B, ln, Y)
+    fix = 1 if (rebase or par(B, P_TRIG_SUM, ln) == 0.0) else far
+    put(B, _EFIX, ln, float(fix))
+    return fix
+
+
+@njit(**_INL)
+def after_step_fix(B, ln):
+    """libm's Euler rows and trig for a lane :func:`after_step` marked (every lane with
+    ``simulation.trig = "libm"``: exactly the rows libm gives, whatever after_step wrote)."""
+    if get(B, _EFIX, ln) != 0.0:
+        _stash_trig(B, ln, _euler(B, ln, Y, get(B, _EPSI, ln)))
 
 
 @njit(**_INL)
@@ -545,6 +579,7 @@ def _reset_ext(B, ln):
     for a in range(3):
         put(B, _GUST + a, ln, 0.0)
     put(B, _SK, ln, 0.0)
+    put(B, _EK, ln, 0.0)
 
 
 @njit(**_INL)
