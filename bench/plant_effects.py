@@ -18,8 +18,9 @@
 
 Parts 1 and 3 also fly the **tuned gains**: the chosen point of the best validated run of the
 default method (``de``, 2 starts) in ``bench/tuning_study_results.json`` (the tuning study of
-2026-12-22, tuned on ``sim3-uncertain`` on eq. 6: Lambda, Gamma1, K_D and the five design
-choices, the observer on or off among them; docs/tuning.md), on the same plants, written into
+2026-12-24, seed 0, the same gains as in the study of 2026-12-22; tuned on ``sim3-uncertain``
+on eq. 6: Lambda, Gamma1, K_D and the five design choices, the observer on or off among them;
+docs/tuning.md), on the same plants, written into
 the scenarios by ``adaptquad.api.gain_overrides``. (Until 2026-12-22 they were those of
 ``bench/tuning_study_2026-12-15.json``, before the observer was in the search.)
 
