@@ -434,12 +434,12 @@ def test_bench_json(capsys, trig):
     # the baseline and the agreement check fly adaptquad.reference_model
     assert data["agreement_ok"] and data["max_abs_state_diff"] < 1e-6
     assert data["baseline_flights"] >= 1 and data["baseline_flight_steps_per_s"] > 0
-    # the baseline's set flown 3 times, each beside a kernel call: the speedup is the pairs'
+    # the baseline's set flown 5 times, each beside a kernel call: the speedup is the pairs'
     # median
-    assert data["baseline_repeats"] == len(data["baseline_wall_s_all"]) == 3
+    assert data["baseline_repeats"] == len(data["baseline_wall_s_all"]) == 5
     ratios = data["speedup_vs_baseline_all"]
-    assert len(ratios) == 3 and min(ratios) > 0
-    assert data["speedup_vs_baseline"] == sorted(ratios)[1]
+    assert len(ratios) == 5 and min(ratios) > 0
+    assert data["speedup_vs_baseline"] == sorted(ratios)[2]
 
 
 def test_bench_text(monkeypatch, capsys, tmp_path):

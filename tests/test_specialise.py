@@ -103,3 +103,23 @@ def test_plan_groups_blocks_by_their_flights():
         seen += fl.tolist()
     assert seen == order.tolist()
     assert mod.entry(True) is mod.fly_block__10 and mod.entry(False) is mod.fly_block__00
+
+
+def test_warm_compiles_the_entry_the_built_in_scenarios_fly():
+    # kernels.warm (compile_drivers, the background compilation) flies one row to compile a
+    # driver's entry: it must be the entry of the built-in scenarios' rows, or a first run
+    # compiles twice (with simulation.trig's default changed to the angle sum, warm still
+    # compiled libm's entry, and the cold start of `reproduce --quick` rose from 28 to ~50 s)
+    from adaptquad.kernels import warm_params
+    from adaptquad.scenario import list_scenarios
+    from adaptquad.simulate import driver_of
+
+    seen = set()
+    for name, _ in list_scenarios():
+        sc = load_scenario(name)
+        mod = kernel(driver_of(sc))
+        (_, _, dense, _, ts), = mod.plan(build_params(sc)[None, :])[1]
+        (_, _, wdense, _, wts), = mod.plan(warm_params(mod))[1]
+        assert (dense, ts) == (wdense, wts), name
+        seen.add(driver_of(sc))
+    assert {"adaptive", "adaptive+rigid-body+position"} <= seen

@@ -160,7 +160,7 @@ def run_bench(n_flights: int = 512, seed: int = 0,
               baseline_flights: int = 3, duration_s: float | None = None,
               repeats: int = 5, n_flights_1thread: int | None = 64,
               agreement_duration_s: float = 2.0, verbose: bool = False,
-              trig: str = "auto", baseline_repeats: int = 3) -> dict:
+              trig: str = "auto", baseline_repeats: int = 5) -> dict:
     """Run the benchmark; returns a dict (see the module docstring and ``format_report``).
 
     ``n_flights`` 512 by default: 64 blocks of 8 flights, enough per thread that the two threads

@@ -243,18 +243,25 @@ def kernel(kind: str = "adaptive") -> types.ModuleType:
 def warm(kind: str = "adaptive") -> float:
     """Compile controller ``kind``'s driver (or load it from the cache): a flight of no steps
     with the argument types every caller passes, through the block entry the built-in
-    scenarios fly (block-diagonal observers; the live-estimate model is a run-time argument
-    of it; a dense observer's entry compiles when one first flies). Returns the seconds it
-    took."""
-    import numpy as np
-
+    scenarios fly (block-diagonal observers, the default trig, the angle sum; the live-estimate
+    model is a run-time argument of it; a dense observer's entry, or libm's trig, compiles
+    when one first flies). Returns the seconds it took."""
     t0 = time.perf_counter()
     mod = kernel(kind)
     S, R = mod.empty_outputs(1, 0)
+    mod.fly_batch(warm_params(mod), 1e-3, 1, 0, 1, S, R)
+    return time.perf_counter() - t0
+
+
+def warm_params(mod):
+    """The parameter row :func:`warm` flies on driver ``mod``: its block flags (driver.plan)
+    are those of the built-in scenarios' rows."""
+    import numpy as np
+
     P = np.zeros((1, mod.N_P))
     P[:, disturbance.P_OBS_BLOCK] = 1.0  # a block-diagonal observer (the paper's)
-    mod.fly_batch(P, 1e-3, 1, 0, 1, S, R)
-    return time.perf_counter() - t0
+    P[:, plant.P_TRIG_SUM] = 1.0  # simulation.trig's default ("auto": the angle sum)
+    return P
 
 
 def compile_drivers(kinds=None, workers: int | None = None, log=None) -> dict[str, float]:
