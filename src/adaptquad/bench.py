@@ -340,7 +340,7 @@ def run_bench(n_flights: int = 512, seed: int = 0,
         bl_rate = [(bl_time / dt) / w for w in bl_walls]
         out["baseline_flight_steps_per_s"] = statistics.median(bl_rate)
         out["speedup_vs_baseline_all"] = [st["flight_steps"] / kw / r
-                                          for kw, r in zip(kern_walls, bl_rate)]
+                                          for kw, r in zip(kern_walls, bl_rate, strict=True)]
         out["speedup_vs_baseline"] = statistics.median(out["speedup_vs_baseline_all"])
         out["speedup_vs_baseline_1thread"] = out["kernel_flight_steps_per_s_1thread"] / \
             out["baseline_flight_steps_per_s"]

@@ -36,7 +36,6 @@ from numba import njit
 
 from .layout import DY, YT, Y, ext_states, fmax, fmin, get, par, part_layout, put
 from .plant import (  # noqa: F401  (the plant interface the driver calls: shared with eq. 6)
-    P_TRIG_SUM,
     _ANG0,
     _AT,
     _CPHI,
@@ -58,6 +57,7 @@ from .plant import (  # noqa: F401  (the plant interface the driver calls: share
     P_LIMITS_ON,
     P_M,
     P_NSCHED,
+    P_TRIG_SUM,
     P_WMAX,
     P_WMIN,
     P_X0,
