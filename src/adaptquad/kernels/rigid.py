@@ -393,7 +393,8 @@ def trig(B, ln, do_xy, after_step_done):
 
 
 # simulation.trig = "angle-sum" (the default, "auto"): a stage's Euler angles by their difference
-# from the step's start (after_step's, by libm), d = atan2(sin(a - a0), cos(a - a0)) with sin and
+# from the step's start (after_step's: the same difference from the step before, by libm every
+# REBASE-th step), d = atan2(sin(a - a0), cos(a - a0)) with sin and
 # cos of the difference from the rotation's own sines and cosines and the start's, and atan of a
 # small argument by its series: no atan2 / asin calls, so the lane loop vectorises (libm for a
 # lane whose angle moved more than INC_MAX). A base every step (RESYNC = 1): the driver's
