@@ -114,7 +114,7 @@ def count(scenario: str, steps: int) -> tuple[collections.Counter, int]:
         for j in range(n):
             B[(P0 + j) * W + ln] = F(float(p[j]))
 
-    sc = load_scenario(scenario).replace(**{"simulation.trig": "libm"})  # (see _LIBM)
+    sc = load_scenario(scenario).replace(**{"simulation.trig": "libm"})  # (module docstring)
     key = driver_of(sc)
     drv = kernels.kernel(key)
     fake = {"get": get, "put": put, "par": par, "opaque": lambda x: x,

@@ -36,8 +36,8 @@ def _fix(B):
 
 @njit
 def _libm(B):
-    for ln in range(W):
-        rigid._stash_trig(B, ln, rigid._euler(B, ln, YT, B[(Y + 5) * W + ln]))
+    for ln in range(W):  # the libm stage trig (simulation.trig = "libm")
+        rigid.trig(B, ln, True, False)
 
 
 def _block(base, d):
@@ -132,7 +132,7 @@ _NO_SENSORS = {"plant.sensor_position_noise_m": 0.0, "plant.sensor_velocity_nois
 @pytest.mark.parametrize("name", ["sim3-rigid", "figure8-no-sensors", "figure8"])
 def test_flights_agree_with_libm(name):
     # sim3 on the rigid body (15 s), figure8 (every effect, sensors, 3-D tracking; 10 s) and
-    # figure8 without its sensors: the two trigs' states within 1e-9 of each other (measured
+    # figure8 without its sensors: the two trigs' states within 1e-12 of each other (measured
     # 2.1e-15, 8.5e-15 and 1.7e-14). (With the sensors on, the controller sees the held
     # measurement at every stage, not the stage's angles; after_step's angles are measured.)
     if name.startswith("figure8"):
@@ -147,4 +147,4 @@ def test_flights_agree_with_libm(name):
     assert sc.plant.sensors_on == (name == "figure8")
     diff = np.max(np.abs(a.states - b.states))
     print(name, diff)
-    assert 0.0 < diff < 1e-9, diff
+    assert 0.0 < diff < 1e-12, diff

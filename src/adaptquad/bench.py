@@ -316,13 +316,13 @@ def run_bench(n_flights: int = 512, seed: int = 0,
     bl_time = duration * len(factors)
     bl_nfev = []
     bl_diff = []
+    bl_scenarios = [_with_gains_of(sc, P_bl[i]) for i in range(len(factors))]
     for rep in range(max(1, baseline_repeats) if len(factors) else 0):
         t0 = time.perf_counter()
         _run_kernel(P_stab, dt, ratio, n_steps)
         kern_walls.append(time.perf_counter() - t0)
         bw = 0.0
-        for i, f in enumerate(factors):
-            sci = _with_gains_of(sc, P_bl[i])
+        for i, (f, sci) in enumerate(zip(factors, bl_scenarios, strict=True)):
             t0 = time.perf_counter()
             yb, nfev, status = baseline_flight(sci, duration)
             bw += time.perf_counter() - t0

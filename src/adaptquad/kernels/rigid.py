@@ -468,7 +468,7 @@ def _near(B, ln, base):
 @njit(**_INL)
 def trig_fix(B, ln, do_xy):
     """libm (:func:`_euler`) for a lane :func:`trig_sum` found too far from the step's start
-    (its angles' rows, as trig_sum wrote them, are the test: recomputed, not read)."""
+    (the test is trig_sum's own, run again; libm then overwrites every row it wrote)."""
     if trig_sum(B, ln, do_xy) > 0:
         _stash_trig(B, ln, _euler(B, ln, YT, get(B, Y + 5, ln)))
 
