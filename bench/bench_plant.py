@@ -62,6 +62,8 @@ def main(argv=None) -> int:
     ap.add_argument("--flights", type=int, default=512)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    ap.add_argument("--split", action="store_true",
+                    help="also the turbulence alone and the sensors alone (on all effects)")
     a = ap.parse_args(argv)
     sim3 = load_scenario("sim3")
     effects = {"plant.dynamics": "rigid-body", "plant.tau_m_s": 0.03,
@@ -73,6 +75,11 @@ def main(argv=None) -> int:
         "rigid-body": sim3.replace(**{"plant.dynamics": "rigid-body"}),
         "rigid-body, all effects": sim3.replace(**effects),
         "rigid-body, all effects, turbulence, sensors": sim3.replace(**effects, **SENSORS),
+        **({"rigid-body, all effects, turbulence": sim3.replace(
+            **effects, **{k: v for k, v in SENSORS.items() if k.startswith("plant.turb")}),
+            "rigid-body, all effects, sensors": sim3.replace(
+            **effects, **{k: v for k, v in SENSORS.items() if k.startswith("plant.sensor")})}
+           if a.split else {}),
         "figure8 (3-D tracking, all effects)": load_scenario("figure8").replace(
             **{"simulation.duration_s": sim3.simulation.duration_s}),
     }

@@ -54,7 +54,7 @@ _BUILTIN = tuple(controllers.names())  # registered on import (so in every worke
 _HERE = Path(__file__).resolve().parent
 # the parts every driver is compiled from; a variant's module counts only in its own drivers
 _PARTS = ("__init__", "inlining", "layout", "plant", "reference", "disturbance", "observer",
-          "index", "driver", "controllers/defaults")
+          "index", "driver", "vecmath", "controllers/defaults")
 _MARK = "import adaptquad.kernels.controllers.adaptive as C  # @controller"
 # variants: [plant] dynamics -> the plant module the driver flies (eq. 6 is "paper"), and
 # whether the reference is the outputs' (the paper's) or a 3-D position trajectory's

@@ -201,18 +201,36 @@ def _deriv_lanes(B, dense, m1_used):
 
 
 @register_jitable(**_CONST)
-def _measure_lanes(B):
-    """A control sample's measurement of every lane (the rigid body's sensors: libm's log, sqrt
-    and trig, which keep a loop scalar, so a loop of its own; eq. 6: nothing)."""
-    for ln in range(W):
-        plant.measure(B, ln)
+def _measure_lanes(B, k, fast):
+    """Control sample k's measurement of every lane (the rigid body's sensors; eq. 6: nothing).
+    ``fast`` (simulation.trig = "angle-sum"): the noise and the measured angles' trig by
+    vecmath's log, sin and cos, in loops that vectorise; else by libm's (scalar loops)."""
+    if fast:
+        for ln in range(_lanes(B)):
+            plant.measure_fast(B, ln, k)
+    else:
+        for ln in range(W):
+            if plant.senses(B, ln):
+                plant.measure(B, ln, k)
+    for ln in range(W):  # (each lane its own delay: a gather)
+        plant.measure_delay(B, ln, k)
+    if fast:
+        n_far = 0
+        for ln in range(_lanes(B)):
+            n_far += plant.measure_trig(B, ln, True)
+        if n_far > 0:
+            for ln in range(W):
+                plant.measure_trig_fix(B, ln)
+    else:
+        for ln in range(W):
+            plant.measure_trig(B, ln, False)
 
 
 # @specialise: dense
 @njit(**_JIT)
 def _ctrl_lanes(B, t, tc, dense):
-    """A control sample of every lane: command, composite control, rotors, index terms."""
-    _measure_lanes(B)
+    """A control sample of every lane: command, composite control, rotors, index terms (after
+    :func:`_measure_lanes`)."""
     for ln in range(_lanes(B)):
         plant.sense_in(B, ln, Y, True)  # the controller sees the measurement (sensors)
         reference.sample(B, ln)
@@ -343,6 +361,7 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m
     any_ref = False
     any_sched = False
     any_stop = False
+    any_sens = False
     for ln in range(W):
         _init_lane(B, ln)
         alive[ln] = ln < n_valid
@@ -351,6 +370,7 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m
             any_sched = any_sched or int(par(B, plant.P_NSCHED, ln)) > 0
             any_stop = any_stop or par(B, index.P_STOP_AT, ln) < math.inf
             any_ref = any_ref or reference.active(B, ln)
+            any_sens = any_sens or plant.senses(B, ln)
     tc = dt * ratio
     t_final = dt * n_steps
     n_rec_cap = R.shape[1]
@@ -373,6 +393,8 @@ def _fly_block(B, dt, ratio, n_steps, record_every, S, R, idx, n_valid, dense, m
         else:
             _trig_sum_lanes(B, t, any_xy, any_ref, True)
         if k % ratio == 0:
+            if any_sens:
+                _measure_lanes(B, n_samples, trig_sum)
             _ctrl_lanes(B, t, tc, dense)
             if n_rec < n_rec_cap and n_samples % record_every == 0:
                 for ln in range(W):

@@ -399,8 +399,35 @@ def after_step_fix(B, ln):
 
 # sensors (the rigid body's, :func:`.rigid.measure`): eq. 6's controller sees the true state
 @njit(**_INL)
-def measure(B, ln):
-    """At a control sample: nothing."""
+def senses(B, ln):
+    """No lane does."""
+    return False
+
+
+@njit(**_INL)
+def measure(B, ln, k):
+    """At control sample k: nothing."""
+
+
+@njit(**_INL)
+def measure_fast(B, ln, k):
+    """Nothing."""
+
+
+@njit(**_INL)
+def measure_delay(B, ln, k):
+    """Nothing."""
+
+
+@njit(**_INL)
+def measure_trig(B, ln, fast):
+    """Nothing (0: no lane for :func:`measure_trig_fix`)."""
+    return 0
+
+
+@njit(**_INL)
+def measure_trig_fix(B, ln):
+    """Nothing."""
 
 
 @njit(**_INL)

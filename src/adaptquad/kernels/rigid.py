@@ -34,6 +34,7 @@ import math
 import numpy as np
 from numba import njit
 
+from . import vecmath
 from .layout import DY, YT, Y, ext_states, fmax, fmin, get, par, part_layout, put
 from .plant import (  # noqa: F401  (the plant interface the driver calls: shared with eq. 6)
     _ANG0,
@@ -103,7 +104,7 @@ PAR, _, SCR, _, REC = part_layout(
         ("gust_s", 3 * N_GUST, "-", "sin(omega_k t + phase_k) at the step's start"),
         ("gust_c", 3 * N_GUST, "-", "cos of it"),
         ("gust", 3, "m/s", "turbulent wind velocity over the step (held)"),
-        ("sens_k", 1, "-", "control samples measured so far"),
+        ("sens_new", 12, "SI", "the measurement of this control sample"),
         ("sens_ring", 12 * _NSLOT, "SI", "the last measurements, slot k mod (MAX_DELAY + 1)"),
         ("sens_meas", 12, "SI", "the measurement the controller sees (held over the period)"),
         ("sens_trig", 6, "-", "cos phi, cos theta, sin phi, sin theta, cos psi, sin psi of it"),
@@ -122,8 +123,8 @@ P_GUST_S0, P_GUST_C0 = PAR["gust_s0"], PAR["gust_c0"]
 _GS, _GC, _GUST = SCR["gust_s"], SCR["gust_c"], SCR["gust"]
 P_SENS_ON, P_SENS_STD, P_SENS_BIAS = PAR["sens_on"], PAR["sens_std"], PAR["sens_bias"]
 P_SENS_DELAY, P_SENS_SEED = PAR["sens_delay"], PAR["sens_seed"]
-_SK, _SRING, _SMEAS, _STRIG, _SSAVE = (SCR["sens_k"], SCR["sens_ring"], SCR["sens_meas"],
-                                       SCR["sens_trig"], SCR["sens_save"])
+_SNEW, _SRING, _SMEAS, _STRIG, _SSAVE = (SCR["sens_new"], SCR["sens_ring"], SCR["sens_meas"],
+                                         SCR["sens_trig"], SCR["sens_save"])
 _EK, _EFIX, _EPSI = SCR["euler_k"], SCR["euler_fix"], SCR["euler_psi"]
 R_Y_MEAS = REC["y_meas"]
 EXT = ext_states(
@@ -216,43 +217,113 @@ def _mix(x):
 
 
 @njit(**_INL)
-def sensor_normals(seed, k, j):
+def sensor_normals(seed, k, j, fast):
     """The j-th pair (j = 0..5: rows 2j, 2j + 1) of standard normal deviates of control sample
-    k for ``seed`` (integers >= 0): Box-Muller of two hashes of (seed, 16 k + 2 j (+ 1))."""
+    k for ``seed`` (integers >= 0): Box-Muller of two hashes of (seed, 16 k + 2 j (+ 1)).
+    ``fast``: log, sin and cos by :mod:`.vecmath` (vectorises; within a few ulp of libm's)."""
     s = _mix(np.uint64(seed) * _GOLDEN + _U1)
     c = np.uint64(k) * _U16 + np.uint64(2 * j)
     h1 = _mix(s ^ _mix(c))
     h2 = _mix(s ^ _mix(c + _U1))
     u1 = (float(h1 >> _U11) + 1.0) * _2M53  # (0, 1]
+    if fast:
+        r = vecmath.sqrt(-2.0 * vecmath.log(u1))
+        sn, cs = vecmath.sincos_turn53(h2 >> _U11)  # of 2 pi u2
+        return r * cs, r * sn
     u2 = float(h2 >> _U11) * _2M53  # [0, 1)
     r = math.sqrt(-2.0 * math.log(u1))
     return r * math.cos(_TWO_PI * u2), r * math.sin(_TWO_PI * u2)
 
 
 @njit(**_INL)
-def measure(B, ln):
-    """At a control sample, before the controller: measure the 12 true rows (+ bias + white
-    noise) into the ring, and make the measurement of ``sens_delay`` samples ago (of sample 0
-    while there is none that old) the one the controller sees until the next sample."""
-    if par(B, P_SENS_ON, ln) == 0.0:
-        return
-    k = int(get(B, _SK, ln))
-    put(B, _SK, ln, k + 1)
+def senses(B, ln):
+    """Whether lane ln's controller sees measurements (sensors on)."""
+    return par(B, P_SENS_ON, ln) != 0.0
+
+
+@njit(**_INL)
+def measure(B, ln, k):
+    """At control sample k (counted from 0; the same in every lane of a block), before the
+    controller: measure the 12 true rows (+ bias + white noise) into ``sens_new``, by libm.
+    Then :func:`measure_delay` and :func:`measure_trig`."""
     seed = int(par(B, P_SENS_SEED, ln))
-    slot = _SRING + 12 * (k % _NSLOT)
     for j in range(6):
-        n0, n1 = sensor_normals(seed, k, j)
-        i = 2 * j
-        put(B, slot + i, ln, get(B, Y + i, ln) + par(B, P_SENS_BIAS + i, ln)
-            + par(B, P_SENS_STD + i, ln) * n0)
-        put(B, slot + i + 1, ln, get(B, Y + i + 1, ln) + par(B, P_SENS_BIAS + i + 1, ln)
-            + par(B, P_SENS_STD + i + 1, ln) * n1)
+        _measure_pair(B, ln, seed, k, j, False)
+
+
+@njit(**_INL)
+def measure_fast(B, ln, k):
+    """:func:`measure` with :func:`sensor_normals`' fast path, in straight-line code that
+    vectorises: the six pairs written out, into rows of their own (not the ring's slot of k),
+    the flag a constant at each call (a loop of the pairs, stores at rows known only at run
+    time, or the flag passed on through one more inlined call each kept the lane loop
+    scalar; so did numba's int() of a float, a call: np.uint64 of it is a cast)."""
+    seed = np.uint64(par(B, P_SENS_SEED, ln))  # (an integer below 2^53: exact)
+    _measure_pair(B, ln, seed, k, 0, True)
+    _measure_pair(B, ln, seed, k, 1, True)
+    _measure_pair(B, ln, seed, k, 2, True)
+    _measure_pair(B, ln, seed, k, 3, True)
+    _measure_pair(B, ln, seed, k, 4, True)
+    _measure_pair(B, ln, seed, k, 5, True)
+
+
+@njit(**_INL)
+def _measure_pair(B, ln, seed, k, j, fast):
+    """Rows 2j and 2j + 1 of the measurement."""
+    n0, n1 = sensor_normals(seed, k, j, fast)
+    i = 2 * j
+    put(B, _SNEW + i, ln, get(B, Y + i, ln) + par(B, P_SENS_BIAS + i, ln)
+        + par(B, P_SENS_STD + i, ln) * n0)
+    put(B, _SNEW + i + 1, ln, get(B, Y + i + 1, ln) + par(B, P_SENS_BIAS + i + 1, ln)
+        + par(B, P_SENS_STD + i + 1, ln) * n1)
+
+
+@njit(**_INL)
+def measure_delay(B, ln, k):
+    """Sample k's measurement into the ring's slot k; the measurement of ``sens_delay``
+    samples before (of sample 0 while there is none that old) becomes the one the controller
+    sees until the next sample (a lane's own slot: a loop of its own)."""
+    _copy(B, ln, _SRING + 12 * (k % _NSLOT), _SNEW, 12)
     kd = max(k - int(par(B, P_SENS_DELAY, ln)), 0)
-    src = _SRING + 12 * (kd % _NSLOT)
-    _copy(B, ln, _SMEAS, src, 12)
+    _copy(B, ln, _SMEAS, _SRING + 12 * (kd % _NSLOT), 12)
+
+
+@njit(**_INL)
+def measure_trig(B, ln, fast):
+    """The cosines and sines of the held measurement's Euler angles; ``fast``: by
+    :func:`.vecmath.sincos`, 1 for a lane beyond its range (:func:`measure_trig_fix` takes
+    it), else 0."""
     phi = get(B, _SMEAS + 3, ln)
     theta = get(B, _SMEAS + 4, ln)
     psi = get(B, _SMEAS + 5, ln)
+    if not fast:
+        _meas_trig_libm(B, ln, phi, theta, psi)
+        return 0
+    sp, cp = vecmath.sincos(phi)
+    st, ct = vecmath.sincos(theta)
+    ss, cs = vecmath.sincos(psi)
+    put(B, _STRIG, ln, cp)
+    put(B, _STRIG + 1, ln, ct)
+    put(B, _STRIG + 2, ln, sp)
+    put(B, _STRIG + 3, ln, st)
+    put(B, _STRIG + 4, ln, cs)
+    put(B, _STRIG + 5, ln, ss)
+    far = fmax(fmax(abs(phi), abs(theta)), abs(psi)) > vecmath.SINCOS_LIMIT
+    return 1 if far else 0
+
+
+@njit(**_INL)
+def measure_trig_fix(B, ln):
+    """libm's trig for a lane :func:`measure_trig` could not take."""
+    phi = get(B, _SMEAS + 3, ln)
+    theta = get(B, _SMEAS + 4, ln)
+    psi = get(B, _SMEAS + 5, ln)
+    if fmax(fmax(abs(phi), abs(theta)), abs(psi)) > vecmath.SINCOS_LIMIT:
+        _meas_trig_libm(B, ln, phi, theta, psi)
+
+
+@njit(**_INL)
+def _meas_trig_libm(B, ln, phi, theta, psi):
     put(B, _STRIG, ln, math.cos(phi))
     put(B, _STRIG + 1, ln, math.cos(theta))
     put(B, _STRIG + 2, ln, math.sin(phi))
@@ -302,8 +373,11 @@ def sense_out(B, ln):
 # ------------------------------------------------------------------------------------------------
 @njit(**_INL)
 def _rotor(B, ln, i, lag):
-    """Rotor i's speed that makes the forces now: the lag's state, or the applied command."""
-    return get(B, YT + Y_ROTOR + i, ln) if lag else get(B, _WA + i, ln)
+    """Rotor i's speed that makes the forces now: the lag's state, or the applied command
+    (both loaded, then a select: a load under a condition kept the lane loop scalar)."""
+    state = get(B, YT + Y_ROTOR + i, ln)
+    applied = get(B, _WA + i, ln)
+    return state if lag else applied
 
 
 @njit(**_INL)
@@ -327,12 +401,15 @@ def deriv(B, ln, dd0, dd1, dd2, dd3):
     # eq. 5 with the plant's b, d from the rotor states (w |w|: w^2 for w >= 0)
     l0, l1, l2, l3 = alloc(w0 * abs(w0), w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), bp,
                            par(B, P_D_PLANT, ln), arm)
-    thrust = l0 if lag else get(B, _UA, ln)
-    tx = l1 if lag else get(B, _UA + 1, ln)
-    ty = l2 if lag else get(B, _UA + 2, ln)
-    tz = l3 if lag else get(B, _UA + 3, ln)
+    # (loads first, then selects: see _rotor)
+    u0, u1, u2, u3, jro_a = (get(B, _UA, ln), get(B, _UA + 1, ln), get(B, _UA + 2, ln),
+                             get(B, _UA + 3, ln), get(B, _JRO, ln))
+    thrust = l0 if lag else u0
+    tx = l1 if lag else u1
+    ty = l2 if lag else u2
+    tz = l3 if lag else u3
     jro_l = par(B, P_JR_PLANT, ln) * (-w0 + w1 - w2 + w3)  # errata 4
-    jro = jro_l if lag else get(B, _JRO, ln)
+    jro = jro_l if lag else jro_a
     # drag of the air-relative velocity, in body axes
     vx = get(B, YT + 6, ln)
     vy = get(B, YT + 7, ln)
@@ -526,21 +603,43 @@ def after_step_fix(B, ln):
 def prepare(B, ln):
     """Once per step: the inverses of the true parameters (eq. 6's), and the turbulence: its
     value at the step's start, held over the step, then each sine rotated by one step (exact
-    recurrence: sin and cos of omega_k (t + dt) from those of omega_k t)."""
+    recurrence: sin and cos of omega_k (t + dt) from those of omega_k t). Straight-line code,
+    the sines of a lane without turbulence rotated too (unread): a loop inside the lane loop,
+    or a store under a condition, kept the lane loop from vectorising."""
     _paper_prepare(B, ln)
-    if par(B, P_GUST_ON, ln) != 0.0:
-        for a in range(3):
-            g = 0.0
-            for k in range(N_GUST):
-                i = a * N_GUST + k
-                sn = get(B, _GS + i, ln)
-                cs = get(B, _GC + i, ln)
-                g += par(B, P_GUST_AMP + i, ln) * sn
-                cd = par(B, P_GUST_CD + i, ln)
-                sd = par(B, P_GUST_SD + i, ln)
-                put(B, _GS + i, ln, sn * cd + cs * sd)
-                put(B, _GC + i, ln, cs * cd - sn * sd)
-            put(B, _GUST + a, ln, g)
+    on = par(B, P_GUST_ON, ln) != 0.0
+    g0 = _gust_axis(B, ln, 0)
+    g1 = _gust_axis(B, ln, 1)
+    g2 = _gust_axis(B, ln, 2)
+    put(B, _GUST, ln, g0 if on else 0.0)
+    put(B, _GUST + 1, ln, g1 if on else 0.0)
+    put(B, _GUST + 2, ln, g2 if on else 0.0)
+
+
+@njit(**_INL)
+def _gust_sine(B, ln, i):
+    """Sine i's term of the gust at the step's start; its sin and cos rotated by one step."""
+    sn = get(B, _GS + i, ln)
+    cs = get(B, _GC + i, ln)
+    cd = par(B, P_GUST_CD + i, ln)
+    sd = par(B, P_GUST_SD + i, ln)
+    put(B, _GS + i, ln, sn * cd + cs * sd)
+    put(B, _GC + i, ln, cs * cd - sn * sd)
+    return par(B, P_GUST_AMP + i, ln) * sn
+
+
+if N_GUST != 8:
+    raise RuntimeError("_gust_axis sums 8 sines: write out N_GUST terms")
+
+
+@njit(**_INL)
+def _gust_axis(B, ln, a):
+    """Axis a's gust: the sum of its N_GUST sines, in order, written out (a loop of them
+    kept the lane loop from vectorising)."""
+    i = a * N_GUST
+    return (0.0 + _gust_sine(B, ln, i) + _gust_sine(B, ln, i + 1) + _gust_sine(B, ln, i + 2)
+            + _gust_sine(B, ln, i + 3) + _gust_sine(B, ln, i + 4) + _gust_sine(B, ln, i + 5)
+            + _gust_sine(B, ln, i + 6) + _gust_sine(B, ln, i + 7))
 
 
 @njit(**_INL)
@@ -579,7 +678,6 @@ def _reset_ext(B, ln):
         put(B, _GC + i, ln, par(B, P_GUST_C0 + i, ln))
     for a in range(3):
         put(B, _GUST + a, ln, 0.0)
-    put(B, _SK, ln, 0.0)
     put(B, _EK, ln, 0.0)
 
 
