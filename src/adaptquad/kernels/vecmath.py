@@ -21,28 +21,26 @@ from numba.extending import intrinsic
 _INL = {"cache": True, "fastmath": False, "error_model": "numpy", "inline": "always"}
 
 
-@intrinsic
-def bits_of(typingctx, x):
-    """The IEEE 754 bits of float64 ``x`` as a uint64 (a bit cast, no conversion)."""
-    if not isinstance(x, types.Float) or x.bitwidth != 64:
-        return None
+def _bitcast(src, dst, doc):
+    """A numba intrinsic reinterpreting a 64-bit value of numba type class ``src`` as ``dst``."""
 
-    def codegen(context, builder, sig, args):
-        return builder.bitcast(args[0], context.get_value_type(types.uint64))
+    def cast(typingctx, x):
+        if not isinstance(x, src) or x.bitwidth != 64:
+            return None
 
-    return types.uint64(x), codegen
+        def codegen(context, builder, sig, args):
+            return builder.bitcast(args[0], context.get_value_type(dst))
+
+        return dst(x), codegen
+
+    cast.__doc__ = doc
+    return intrinsic(cast)
 
 
-@intrinsic
-def from_bits(typingctx, u):
-    """The float64 whose IEEE 754 bits are uint64 ``u`` (a bit cast)."""
-    if not isinstance(u, types.Integer) or u.bitwidth != 64:
-        return None
-
-    def codegen(context, builder, sig, args):
-        return builder.bitcast(args[0], context.get_value_type(types.float64))
-
-    return types.float64(u), codegen
+bits_of = _bitcast(types.Float, types.uint64,
+                   "The IEEE 754 bits of float64 ``x`` as a uint64 (a bit cast, no conversion).")
+from_bits = _bitcast(types.Integer, types.float64,
+                     "The float64 whose IEEE 754 bits are the 64-bit integer ``u`` (a bit cast).")
 
 
 @intrinsic
@@ -116,45 +114,28 @@ def log(x):
     f = m - 1.0  # exact (Sterbenz)
     s = f / (2.0 + f)
     z = s * s
-    r = _R[9]
-    r = r * z + _R[8]
-    r = r * z + _R[7]
-    r = r * z + _R[6]
-    r = r * z + _R[5]
-    r = r * z + _R[4]
-    r = r * z + _R[3]
-    r = r * z + _R[2]
-    r = r * z + _R[1]
-    r = r * z + _R[0]
-    r = r * z
+    r = _horner(_R, z) * z
     hfsq = 0.5 * f * f
     return e * _LN2_HI + ((f - hfsq + s * (hfsq + r)) + e * _LN2_LO)
 
 
 @njit(**_INL)
+def _horner(c, z):
+    """c[0] + c[1] z + ... + c[-1] z^(n-1) by Horner's rule (a constant trip count: unrolled)."""
+    p = c[-1]
+    for i in range(len(c) - 2, -1, -1):
+        p = p * z + c[i]
+    return p
+
+
+@njit(**_INL)
 def _sin_poly(r, z):
-    p = _S[7]
-    p = p * z + _S[6]
-    p = p * z + _S[5]
-    p = p * z + _S[4]
-    p = p * z + _S[3]
-    p = p * z + _S[2]
-    p = p * z + _S[1]
-    p = p * z + _S[0]
-    return r + r * z * p
+    return r + r * z * _horner(_S, z)
 
 
 @njit(**_INL)
 def _cos_poly(z):
-    p = _C[7]
-    p = p * z + _C[6]
-    p = p * z + _C[5]
-    p = p * z + _C[4]
-    p = p * z + _C[3]
-    p = p * z + _C[2]
-    p = p * z + _C[1]
-    p = p * z + _C[0]
-    return 1.0 - 0.5 * z + z * z * p
+    return 1.0 - 0.5 * z + z * z * _horner(_C, z)
 
 
 @njit(**_INL)
