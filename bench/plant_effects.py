@@ -17,8 +17,9 @@
    of the completed ones after the first lap (recorded flights).
 
 Parts 1 and 3 also fly the **tuned gains**: the chosen point of the best validated run of the
-default method (``de``, 2 starts) in ``bench/tuning_study_results.json`` (the tuning study of
-2026-12-24, seed 0, the same gains as in the study of 2026-12-22; tuned on ``sim3-uncertain``
+default method (``de``, 2 starts) in ``bench/tuning_study_2026-12-24_40k.json`` (the tuning
+study of 2026-12-24 at the then default budget of 40,000 flights, seed 0, the same gains as in
+the study of 2026-12-22; tuned on ``sim3-uncertain``
 on eq. 6: Lambda, Gamma1, K_D and the five design choices, the observer on or off among them;
 docs/tuning.md), on the same plants, written into
 the scenarios by ``adaptquad.api.gain_overrides``. (Until 2026-12-22 they were those of
@@ -76,7 +77,7 @@ def tuned_gains() -> tuple[str, dict]:
     from adaptquad.api import gain_overrides
     from adaptquad.scenario import load_scenario
 
-    study = Path(__file__).with_name("tuning_study_results.json")
+    study = Path(__file__).with_name("tuning_study_2026-12-24_40k.json")
     runs = json.loads(study.read_text())["runs"]
     best = min((r for r in runs if r["method"] == "de, 2 starts (default)"),
                key=lambda r: r["validated_mean"])

@@ -42,7 +42,7 @@ SIM1_WINDOWS = {"5-20 s": (5.0, 20.0)}
 # The reproduction's budget is a [tuning] section (scenario.Tuning, the one budget type): its
 # subregion-PSO fields are set on the Table 2 runs, its robust-tuning fields on the "Tuning beyond
 # the paper" runs. PAPER_BUDGET is the paper's (the Table 2 runs) and, for the robust runs, a
-# budget below `adaptquad tune sim3-uncertain`'s default (40,000 flights, 32 raced, 10 validated)
+# budget below `adaptquad tune sim3-uncertain`'s default (80,000 flights, 32 raced, 10 validated)
 # so that the reproduction's ten robust runs stay within minutes; QUICK_BUDGET a first look.
 PSO_FIELDS = ("subregions", "particles", "iterations")
 ROBUST_FIELDS = ("budget", "validation_samples", "rescore_top", "rescore_samples",
