@@ -26,7 +26,7 @@ import subprocess
 import sys
 import tempfile
 
-DRIVERS = ("adaptive", "adaptive+rigid-body", "adaptive+rigid-body+position")
+DRIVERS = ("adaptive", "adaptive+rigid-body", "adaptive+rigid-body+position", "pid", "lqr", "smc")
 # the lane-loop functions of a driver and their argument types (B, then the rest)
 FUNCTIONS = {"_deriv_lanes__0": ("boolean",), "_deriv_lanes__1": ("boolean",),
              "_prepare_lanes__0": ("float64",), "_ctrl_lanes__0": ("float64", "float64")}

@@ -12,6 +12,7 @@ import math
 
 from numba import njit
 
+from . import vecmath
 from .layout import DY, MAX_SCHEDULE, YT, Y, fmax, fmin, get, par, part_layout, put
 
 PAR, STATE, SCR, _, REC = part_layout(
@@ -157,8 +158,10 @@ def allocation(w2, b, d, arm, u):
 
 @njit(**_INL)
 def signed_sqrt(x):
-    """sign(x) sqrt(|x|) with one root (-0.0 and NaN keep their sign)."""
-    return math.copysign(math.sqrt(abs(x)), x)
+    """sign(x) sqrt(|x|) with one root (-0.0 and NaN keep their sign). (LLVM's sqrt, the same
+    bits as libm's: numba's math.sqrt is a libm call, which kept the baselines' control loops
+    scalar where LLVM did not see that |x| >= 0.)"""
+    return math.copysign(vecmath.sqrt(abs(x)), x)
 
 
 @njit(**_INL)

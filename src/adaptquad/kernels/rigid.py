@@ -174,7 +174,7 @@ def _euler(B, ln, base, psi_ref):
         get(B, base + Y_QUAT, ln), get(B, base + Y_QUAT + 1, ln),
         get(B, base + Y_QUAT + 2, ln), get(B, base + Y_QUAT + 3, ln))
     sth = -fmax(-1.0, fmin(1.0, r31))
-    cth = math.sqrt(r32 * r32 + r33 * r33)  # >= 0: theta in [-pi/2, pi/2]
+    cth = vecmath.sqrt(r32 * r32 + r33 * r33)  # >= 0: theta in [-pi/2, pi/2]
     phi = math.atan2(r32, r33)
     theta = math.asin(sth)
     psi = math.atan2(r21, r11)
@@ -231,7 +231,7 @@ def sensor_normals(seed, k, j, fast):
         sn, cs = vecmath.sincos_turn53(h2 >> _U11)  # of 2 pi u2
         return r * cs, r * sn
     u2 = float(h2 >> _U11) * _2M53  # [0, 1)
-    r = math.sqrt(-2.0 * math.log(u1))
+    r = vecmath.sqrt(-2.0 * math.log(u1))
     return r * math.cos(_TWO_PI * u2), r * math.sin(_TWO_PI * u2)
 
 
@@ -515,7 +515,7 @@ def _near(B, ln, base):
         get(B, base + Y_QUAT, ln), get(B, base + Y_QUAT + 1, ln),
         get(B, base + Y_QUAT + 2, ln), get(B, base + Y_QUAT + 3, ln))
     sth = -fmax(-1.0, fmin(1.0, r31))
-    cth = math.sqrt(r32 * r32 + r33 * r33)
+    cth = vecmath.sqrt(r32 * r32 + r33 * r33)
     ic = 1.0 / cth
     sphi, cphi = r32 * ic, r33 * ic
     spsi, cpsi = r21 * ic, r11 * ic
@@ -576,7 +576,7 @@ def after_step(B, ln):
     qx = get(B, Y + Y_QUAT + 1, ln)
     qy = get(B, Y + Y_QUAT + 2, ln)
     qz = get(B, Y + Y_QUAT + 3, ln)
-    n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    n = 1.0 / vecmath.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     put(B, Y + Y_QUAT, ln, qw * n)
     put(B, Y + Y_QUAT + 1, ln, qx * n)
     put(B, Y + Y_QUAT + 2, ln, qy * n)
@@ -645,7 +645,7 @@ def _gust_axis(B, ln, a):
 @njit(**_INL)
 def hover_speed(B, ln):
     """sqrt(m g / (4 b)) of the plant's m, b (in the limits when they apply)."""
-    w = math.sqrt(par(B, P_M, ln) * par(B, P_G, ln) / (4.0 * par(B, P_B_PLANT, ln)))
+    w = vecmath.sqrt(par(B, P_M, ln) * par(B, P_G, ln) / (4.0 * par(B, P_B_PLANT, ln)))
     wl = fmax(par(B, P_WMIN, ln), fmin(par(B, P_WMAX, ln), w))
     return wl if par(B, P_LIMITS_ON, ln) != 0.0 else w
 

@@ -62,35 +62,49 @@ _INL = {"cache": True, "fastmath": False, "error_model": "numpy", "inline": "alw
 
 
 @njit(**_INL)
-def _eps(B, ln, base, i, qd, qd1):
-    """Rate error of output i in the state at rows ``base``."""
-    r = qd1[i] + par(B, P_KO + i, ln) * (qd[i] - get(B, base + 2 + i, ln))
+def _eps(B, ln, base, i, q, q1):
+    """Rate error of output i in the state at rows ``base``; q, q1: its desired value and
+    rate."""
+    r = q1 + par(B, P_KO + i, ln) * (q - get(B, base + 2 + i, ln))
     return r - get(B, base + 8 + i, ln)
 
 
 @njit(**_INL)
-def _alpha(B, ln, i, qd, qd1, qd2, tau):
+def _start_filter(B, ln, i, q, q1, start):
+    """f(0) = eps(0): no derivative kick (the stage input YT equals Y here). (Both loaded,
+    then a select: a load under a condition kept the lane loop scalar.)"""
+    e = _eps(B, ln, Y, i, q, q1)
+    held = get(B, Y + Y_FILT + i, ln)
+    f = e if start else held
+    put(B, Y + Y_FILT + i, ln, f)
+    put(B, YT + Y_FILT + i, ln, f)
+
+
+@njit(**_INL)
+def _alpha(B, ln, i, q, q1, q2, tau):
     """Acceleration command of output i at the sample (keeps eps for the record)."""
-    e = _eps(B, ln, Y, i, qd, qd1)
+    e = _eps(B, ln, Y, i, q, q1)
     put(B, _EPS + i, ln, e)
     dd = (e - get(B, Y + Y_FILT + i, ln)) / tau
-    return (qd2[i] + par(B, P_KP + i, ln) * e + par(B, P_KI + i, ln) * get(B, Y + Y_INT + i, ln)
+    return (q2 + par(B, P_KP + i, ln) * e + par(B, P_KI + i, ln) * get(B, Y + Y_INT + i, ln)
             + par(B, P_KD + i, ln) * dd)
 
 
 @njit(**_INL)
 def command(B, ln, qd, qd1, qd2):
+    # (the tuples indexed here, by constants: indexed one inlined call further down, numba's
+    # getitem was still a call when LLVM's vectoriser ran, and the lane loop stayed scalar)
     start = get(B, _STARTED, ln) == 0.0
-    for i in range(4):  # f(0) = eps(0): no derivative kick (the stage input YT equals Y here)
-        f = _eps(B, ln, Y, i, qd, qd1) if start else get(B, Y + Y_FILT + i, ln)
-        put(B, Y + Y_FILT + i, ln, f)
-        put(B, YT + Y_FILT + i, ln, f)
+    _start_filter(B, ln, 0, qd[0], qd1[0], start)
+    _start_filter(B, ln, 1, qd[1], qd1[1], start)
+    _start_filter(B, ln, 2, qd[2], qd1[2], start)
+    _start_filter(B, ln, 3, qd[3], qd1[3], start)
     put(B, _STARTED, ln, 1.0)
     tau = par(B, P_TAU, ln)
-    return invert_nominal(B, ln, _alpha(B, ln, 0, qd, qd1, qd2, tau),
-                          _alpha(B, ln, 1, qd, qd1, qd2, tau),
-                          _alpha(B, ln, 2, qd, qd1, qd2, tau),
-                          _alpha(B, ln, 3, qd, qd1, qd2, tau))
+    return invert_nominal(B, ln, _alpha(B, ln, 0, qd[0], qd1[0], qd2[0], tau),
+                          _alpha(B, ln, 1, qd[1], qd1[1], qd2[1], tau),
+                          _alpha(B, ln, 2, qd[2], qd1[2], qd2[2], tau),
+                          _alpha(B, ln, 3, qd[3], qd1[3], qd2[3], tau))
 
 
 @njit(**_INL)
@@ -104,7 +118,7 @@ def deriv(B, ln, qd, qd1, qd2):
     tau = par(B, P_TAU, ln)
     frozen = get(B, _FROZ, ln) != 0.0
     for i in range(4):
-        e = _eps(B, ln, YT, i, qd, qd1)
+        e = _eps(B, ln, YT, i, qd[i], qd1[i])
         put(B, DY + Y_INT + i, ln, 0.0 if frozen else e)
         put(B, DY + Y_FILT + i, ln, (e - get(B, YT + Y_FILT + i, ln)) / tau)
 

@@ -40,21 +40,26 @@ _INL = {"cache": True, "fastmath": False, "error_model": "numpy", "inline": "alw
 
 
 @njit(**_INL)
-def _alpha(B, ln, i, qd, qd1, qd2):
-    e = get(B, Y + 2 + i, ln) - qd[i]
-    ed = get(B, Y + 8 + i, ln) - qd1[i]
+def _alpha(B, ln, i, q, q1, q2):
+    """Acceleration command of output i; q, q1, q2: its desired value and two derivatives."""
+    e = get(B, Y + 2 + i, ln) - q
+    ed = get(B, Y + 8 + i, ln) - q1
     lam = par(B, P_LAM + i, ln)
     sig = ed + lam * e
     put(B, _SIG + i, ln, sig)
     x = sig / par(B, P_PHI + i, ln)
     sat = fmin(fmax(x, -1.0), 1.0)
-    return qd2[i] - lam * ed - par(B, P_K + i, ln) * sig - par(B, P_ETA + i, ln) * sat
+    return q2 - lam * ed - par(B, P_K + i, ln) * sig - par(B, P_ETA + i, ln) * sat
 
 
 @njit(**_INL)
 def command(B, ln, qd, qd1, qd2):
-    return invert_nominal(B, ln, _alpha(B, ln, 0, qd, qd1, qd2), _alpha(B, ln, 1, qd, qd1, qd2),
-                          _alpha(B, ln, 2, qd, qd1, qd2), _alpha(B, ln, 3, qd, qd1, qd2))
+    # (the tuples indexed here: indexed one inlined call further down, numba's getitem was still
+    # a call when LLVM's vectoriser ran, and the control sample's lane loop stayed scalar)
+    return invert_nominal(B, ln, _alpha(B, ln, 0, qd[0], qd1[0], qd2[0]),
+                          _alpha(B, ln, 1, qd[1], qd1[1], qd2[1]),
+                          _alpha(B, ln, 2, qd[2], qd1[2], qd2[2]),
+                          _alpha(B, ln, 3, qd[3], qd1[3], qd2[3]))
 
 
 
