@@ -9,7 +9,8 @@ every effect of ``plant_effects.py``, against the default tuner's gains tuned on
    ``base = "sim3-uncertain"``); resumable in ``DIR/tune``.
 2. A Monte-Carlo study (``--samples``, seed 1) on that plant and on eq. 6 of the scenario's own
    gains (Table 2 row 1), the gains the default tuner chose on eq. 6 (the best validated run of
-   ``de, 2 starts`` in ``tuning_study_2026-12-24_40k.json``) and those of step 1, on the same samples.
+   ``de, 2 starts`` in ``tuning_study_2026-12-24_40k.json``) and those of step 1, on the same
+   samples.
 """
 
 from __future__ import annotations
@@ -50,7 +51,8 @@ def main(argv=None) -> int:
     (out / "rigid-all.toml").write_text(SCENARIO)
     rigid = aq.load_scenario(out / "rigid-all.toml")
     res = aq.tune(rigid, out / "tune")
-    runs = json.loads(Path(__file__).with_name("tuning_study_2026-12-24_40k.json").read_text())["runs"]
+    study = Path(__file__).with_name("tuning_study_2026-12-24_40k.json")
+    runs = json.loads(study.read_text())["runs"]
     eq6 = min((r for r in runs if r["method"] == "de, 2 starts (default)"),
               key=lambda r: r["validated_mean"])["chosen_gains"]
     gains = {"tuned on eq. 6": eq6, "tuned on the rigid body": res["chosen_gains"]}

@@ -9,12 +9,15 @@ each driver, the functions that hold one lane loop each (the RK4 stage's derivat
 preparation, the control sample, the sensors' measurement and its trig) with LLVM's remarks on
 (``--pass-remarks-missed`` and ``--pass-remarks-analysis`` of ``loop-vectorize``, through
 llvmlite), and reports each function's missed remarks: none means its loop vectorised.
-``tests/test_vectorise.py`` runs it. (What it does not see: a libm call in a loop that
-vectorises otherwise, which LLVM packs as a vector intrinsic and then lowers to one scalar call
-per lane; numba's math.sqrt, a libm call LLVM will not vectorise unless it can prove the argument
-non-negative; and numba's int() of a float, a call that LLVM may or may not inline before the
-vectoriser runs: ``kernels.vecmath`` has what replaces them.) The options are process-wide: run it in a process of its
-own (it compiles in a temporary kernel cache, so as not to load compiled code without remarks).
+``tests/test_vectorise.py`` runs it. What it does not see: a libm call (log, sin...) in a loop
+that vectorises otherwise, which LLVM packs as a vector intrinsic and then lowers to one scalar
+call per lane. What it found, besides loads and loops under conditions: numba's math.sqrt (a
+libm call, vectorised only where LLVM proves the argument non-negative), numba's int() of a
+float and its tuple getitem (calls, inlined by LLVM only after its vectoriser when they sit one
+inlined function further down): ``kernels.vecmath.sqrt``, ``np.uint64(x)`` and indexing in the
+caller replace them. The options are process-wide: run
+it in a process of its own (it compiles in a temporary kernel cache, so as not to load compiled
+code without remarks).
 """
 
 from __future__ import annotations
