@@ -18,8 +18,10 @@ Every per-step computation is a loop over the W lanes that calls a part's ``inli
 function of one lane, with compile-time row offsets and one base pointer, so that LLVM's loop
 vectoriser packs lanes into SIMD registers: the accessors are intrinsics (no calls in the loop),
 the trip count is opaque (``_lanes``: a constant one is unrolled fully, and numba runs the SLP
-vectoriser off), min / max are selects (``layout.fmax``). libm sin / cos do not vectorise: they
-run in lane loops of their own (``_trig_lanes``). A lane
+vectoriser off), min / max are selects (``layout.fmax``), a part loads before it selects (a
+load under a condition keeps a loop scalar), and ``bench/vector_report.py`` (LLVM's remarks)
+checks that every lane-loop function vectorises. libm sin / cos do not vectorise: they run in
+lane loops of their own (``_trig_lanes``), or ``kernels.vecmath``'s take their place. A lane
 loop marked ``# @specialise: flag, ...`` is written once; the generator compiles one copy per
 value of its flags (constants there, so the branches they select fold away before LLVM
 vectorises) behind a dispatcher of the same name.
