@@ -117,8 +117,10 @@ def count(scenario: str, steps: int) -> tuple[collections.Counter, int]:
     sc = load_scenario(scenario).replace(**{"simulation.trig": "libm"})  # (module docstring)
     key = driver_of(sc)
     drv = kernels.kernel(key)
+    counting = CountingMath()
+    # (vecmath.sqrt, an LLVM intrinsic, counted as the math.sqrt whose bits it gives)
     fake = {"get": get, "put": put, "par": par, "opaque": lambda x: x,
-            "load_params": load_params, "math": CountingMath()}
+            "load_params": load_params, "math": counting, "sqrt": counting.sqrt}
     for name, mod in list(sys.modules.items()):
         if name.startswith("adaptquad.kernels") or mod is drv:
             for k, v in fake.items():
