@@ -75,14 +75,13 @@ def main(argv=None) -> int:
         "rigid-body": sim3.replace(**{"plant.dynamics": "rigid-body"}),
         "rigid-body, all effects": sim3.replace(**effects),
         "rigid-body, all effects, turbulence, sensors": sim3.replace(**effects, **SENSORS),
-        **({"rigid-body, all effects, turbulence": sim3.replace(
-            **effects, **{k: v for k, v in SENSORS.items() if k.startswith("plant.turb")}),
-            "rigid-body, all effects, sensors": sim3.replace(
-            **effects, **{k: v for k, v in SENSORS.items() if k.startswith("plant.sensor")})}
-           if a.split else {}),
         "figure8 (3-D tracking, all effects)": load_scenario("figure8").replace(
             **{"simulation.duration_s": sim3.simulation.duration_s}),
     }
+    if a.split:  # the turbulence alone and the sensors alone
+        for label, prefix in (("turbulence", "plant.turbulence"), ("sensors", "plant.sensor")):
+            only = {k: v for k, v in SENSORS.items() if k.startswith(prefix)}
+            configs[f"rigid-body, all effects, {label}"] = sim3.replace(**effects, **only)
     sim = sim3.simulation
     out = {}
     for label, sc in configs.items():

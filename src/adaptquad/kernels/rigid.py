@@ -293,43 +293,50 @@ def measure_trig(B, ln, fast):
     """The cosines and sines of the held measurement's Euler angles; ``fast``: by
     :func:`.vecmath.sincos`, 1 for a lane beyond its range (:func:`measure_trig_fix` takes
     it), else 0."""
-    phi = get(B, _SMEAS + 3, ln)
-    theta = get(B, _SMEAS + 4, ln)
-    psi = get(B, _SMEAS + 5, ln)
+    phi, theta, psi = _meas_angles(B, ln)
     if not fast:
         _meas_trig_libm(B, ln, phi, theta, psi)
         return 0
     sp, cp = vecmath.sincos(phi)
     st, ct = vecmath.sincos(theta)
     ss, cs = vecmath.sincos(psi)
-    put(B, _STRIG, ln, cp)
-    put(B, _STRIG + 1, ln, ct)
-    put(B, _STRIG + 2, ln, sp)
-    put(B, _STRIG + 3, ln, st)
-    put(B, _STRIG + 4, ln, cs)
-    put(B, _STRIG + 5, ln, ss)
-    far = fmax(fmax(abs(phi), abs(theta)), abs(psi)) > vecmath.SINCOS_LIMIT
-    return 1 if far else 0
+    _put_meas_trig(B, ln, cp, ct, sp, st, cs, ss)
+    return 1 if _meas_far(phi, theta, psi) else 0
 
 
 @njit(**_INL)
 def measure_trig_fix(B, ln):
     """libm's trig for a lane :func:`measure_trig` could not take."""
-    phi = get(B, _SMEAS + 3, ln)
-    theta = get(B, _SMEAS + 4, ln)
-    psi = get(B, _SMEAS + 5, ln)
-    if fmax(fmax(abs(phi), abs(theta)), abs(psi)) > vecmath.SINCOS_LIMIT:
+    phi, theta, psi = _meas_angles(B, ln)
+    if _meas_far(phi, theta, psi):
         _meas_trig_libm(B, ln, phi, theta, psi)
 
 
 @njit(**_INL)
+def _meas_angles(B, ln):
+    return get(B, _SMEAS + 3, ln), get(B, _SMEAS + 4, ln), get(B, _SMEAS + 5, ln)
+
+
+@njit(**_INL)
+def _meas_far(phi, theta, psi):
+    """An angle beyond :func:`.vecmath.sincos`' range."""
+    return fmax(fmax(abs(phi), abs(theta)), abs(psi)) > vecmath.SINCOS_LIMIT
+
+
+@njit(**_INL)
 def _meas_trig_libm(B, ln, phi, theta, psi):
-    put(B, _STRIG, ln, math.cos(phi))
-    put(B, _STRIG + 1, ln, math.cos(theta))
-    put(B, _STRIG + 2, ln, math.sin(phi))
-    put(B, _STRIG + 3, ln, math.sin(theta))
-    put(B, _STRIG + 4, ln, math.cos(psi))
-    put(B, _STRIG + 5, ln, math.sin(psi))
+    _put_meas_trig(B, ln, math.cos(phi), math.cos(theta), math.sin(phi), math.sin(theta),
+                   math.cos(psi), math.sin(psi))
+
+
+@njit(**_INL)
+def _put_meas_trig(B, ln, cphi, cth, sphi, sth, cpsi, spsi):
+    put(B, _STRIG, ln, cphi)
+    put(B, _STRIG + 1, ln, cth)
+    put(B, _STRIG + 2, ln, sphi)
+    put(B, _STRIG + 3, ln, sth)
+    put(B, _STRIG + 4, ln, cpsi)
+    put(B, _STRIG + 5, ln, spsi)
 
 
 # the trig scratch's six rows (cos phi, cos theta, sin phi, sin theta, cos psi, sin psi) are

@@ -62,22 +62,24 @@ def sqrt(typingctx, x):
 # Constants (computed here, to 40 digits where a double's rounding matters)
 # ------------------------------------------------------------------------------------------------
 getcontext().prec = 40
+
+
+def _high_part(x, low_bits: int) -> float:
+    """float64 ``x`` with its last ``low_bits`` significand bits zeroed (a Cody-Waite part)."""
+    mask = np.uint64(~((1 << low_bits) - 1) & 0xFFFFFFFFFFFFFFFF)
+    return float((np.float64(float(x)).view(np.uint64) & mask).view(np.float64))
+
+
 _LN2 = Decimal(2).ln()
 # ln 2 as hi + lo, hi with its last 32 bits zero: k * hi is exact for |k| < 2^20
-_LN2_HI = float(np.uint64(np.float64(float(_LN2)).view(np.uint64) & np.uint64(~0xFFFFFFFF
-                                                                            & 0xFFFFFFFFFFFFFFFF))
-                .view(np.float64))
+_LN2_HI = _high_part(_LN2, 32)
 _LN2_LO = float(_LN2 - Decimal(_LN2_HI))
 _PI = Decimal("3.141592653589793238462643383279502884197")
 _PI4 = float(_PI / 4)
 # pi / 2 as three parts of 33, 33 and 53 bits: k * P1 and k * P2 exact for |k| < 2^20
-_P1 = float(np.uint64(np.float64(float(_PI / 2)).view(np.uint64) & np.uint64(~0xFFFFF
-                                                                           & 0xFFFFFFFFFFFFFFFF))
-            .view(np.float64))
+_P1 = _high_part(_PI / 2, 20)
 _rest = _PI / 2 - Decimal(_P1)
-_P2 = float(np.uint64(np.float64(float(_rest)).view(np.uint64) & np.uint64(~0xFFFFF
-                                                                          & 0xFFFFFFFFFFFFFFFF))
-            .view(np.float64))
+_P2 = _high_part(_rest, 20)
 _P3 = float(_rest - Decimal(_P2))
 _2_PI = float(2 / _PI)
 _SQRT2 = math.sqrt(2.0)
